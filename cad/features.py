@@ -1,0 +1,133 @@
+"""Parametric build123d parts of a self-folding sheet: the film, a patch's bars, a patch's cross.
+
+Each part is built from the same polygon functions the 2D layout uses
+(:func:`shrinkfold.layout.pattern_local`), so a feature placed at a patch and the layout's resin
+region of that patch are the same shape. Parts lie in their own frame: the film in the CONTRACT
+frame, a pattern centred on the origin with its folding axis at ``axis_deg`` from +x; ``z`` from 0
+to the thickness. ``rotation``/``align``/``mode`` behave as for any build123d part.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import build123d as bd
+import manifold3d as mf
+import numpy as np
+
+from shrinkfold.codes import Pattern
+from shrinkfold.errors import ShrinkfoldError
+from shrinkfold.layout import Polygon, frame_to_world, pattern_local, polygons_of
+
+
+def _wire(ring: np.ndarray, z: float) -> bd.Wire:
+    return bd.Wire.make_polygon([bd.Vector(float(x), float(y), z) for x, y in ring], close=True)
+
+
+def prism(polygons: Sequence[Polygon], z0: float, thickness: float) -> list[bd.Solid]:
+    """Extrude polygons with holes from ``z0`` by ``thickness`` (mm): one solid per polygon."""
+    if thickness <= 0:
+        raise ShrinkfoldError(f"CAD: thickness {thickness:g} mm must be > 0")
+    solids = []
+    for poly in polygons:
+        face = bd.Face(_wire(poly.outer, z0), [_wire(h, z0) for h in poly.holes])
+        solids.append(bd.Solid.extrude(face, (0, 0, thickness)))
+    return solids
+
+
+def _pattern_part(
+    pattern: Pattern, patch_size: float, axis_deg: float, thickness: float
+) -> bd.Part:
+    rings = frame_to_world(pattern_local(pattern, patch_size), (0.0, 0.0), axis_deg)
+    cs = mf.CrossSection([np.ascontiguousarray(r) for r in rings], mf.FillRule.NonZero)
+    cs = cs ^ mf.CrossSection.square((patch_size, patch_size), center=True)
+    return bd.Part(bd.Compound(prism(polygons_of(cs), 0.0, thickness)).wrapped)
+
+
+class FilmSheet(bd.BasePartObject):
+    """The polystyrene film: outline pieces extruded by the film thickness.
+
+    Args:
+        pieces: film pieces, outer ring counter-clockwise, holes clockwise (mm).
+        thickness: film thickness in mm. Defaults to 0.3.
+        rotation: angles to rotate about the axes. Defaults to (0, 0, 0).
+        align: align min, center, or max of the part. Defaults to None (CONTRACT frame).
+        mode: combine mode. Defaults to Mode.ADD.
+    """
+
+    def __init__(
+        self,
+        pieces: Sequence[Polygon],
+        thickness: float = 0.3,
+        rotation: bd.RotationLike = (0, 0, 0),
+        align: bd.Align | tuple[bd.Align, bd.Align, bd.Align] | None = None,
+        mode: bd.Mode = bd.Mode.ADD,
+    ):
+        self.thickness = thickness
+        part = bd.Part(bd.Compound(prism(pieces, 0.0, thickness)).wrapped)
+        super().__init__(part=part, rotation=rotation, align=align, mode=mode)
+
+
+class ParallelBars(bd.BasePartObject):
+    """A one-axis patch's constraint: ``count`` parallel bars perpendicular to the folding axis.
+
+    The bars are centred at u = (i + 0.5)/count * L - L/2 along the axis and run through the
+    patch (or ``length`` long), clipped to the L x L square centred on the origin (CONTRACT).
+
+    Args:
+        patch_size: patch edge L in mm.
+        bar_width: bar width l1 in mm.
+        axis_deg: folding axis, degrees from +x. Defaults to 0.
+        count: number of bars. Defaults to 3 (the paper's choice, Sec. 3.3).
+        thickness: resin layer thickness in mm. Defaults to 0.1.
+        length: bar length in mm. Defaults to None (through the whole patch).
+        rotation: angles to rotate about the axes. Defaults to (0, 0, 0).
+        align: align min, center, or max of the part. Defaults to None.
+        mode: combine mode. Defaults to Mode.ADD.
+    """
+
+    def __init__(
+        self,
+        patch_size: float,
+        bar_width: float,
+        axis_deg: float = 0.0,
+        count: int = 3,
+        thickness: float = 0.1,
+        length: float | None = None,
+        rotation: bd.RotationLike = (0, 0, 0),
+        align: bd.Align | tuple[bd.Align, bd.Align, bd.Align] | None = None,
+        mode: bd.Mode = bd.Mode.ADD,
+    ):
+        pattern = Pattern("bars", "top", bar_width, count=count, length_mm=length)
+        part = _pattern_part(pattern, patch_size, axis_deg, thickness)
+        super().__init__(part=part, rotation=rotation, align=align, mode=mode)
+
+
+class Cross(bd.BasePartObject):
+    """A dual-axis patch's constraint: a cross with arms along the axis and its perpendicular.
+
+    Args:
+        patch_size: patch edge L in mm.
+        bar_width: arm width l2 in mm.
+        axis_deg: first folding axis, degrees from +x. Defaults to 0.
+        thickness: resin layer thickness in mm. Defaults to 0.1.
+        arm_length: arm length in mm. Defaults to None (L - 1 mm, CONTRACT).
+        rotation: angles to rotate about the axes. Defaults to (0, 0, 0).
+        align: align min, center, or max of the part. Defaults to None.
+        mode: combine mode. Defaults to Mode.ADD.
+    """
+
+    def __init__(
+        self,
+        patch_size: float,
+        bar_width: float,
+        axis_deg: float = 0.0,
+        thickness: float = 0.1,
+        arm_length: float | None = None,
+        rotation: bd.RotationLike = (0, 0, 0),
+        align: bd.Align | tuple[bd.Align, bd.Align, bd.Align] | None = None,
+        mode: bd.Mode = bd.Mode.ADD,
+    ):
+        pattern = Pattern("cross", "top", bar_width, arm_length_mm=arm_length)
+        part = _pattern_part(pattern, patch_size, axis_deg, thickness)
+        super().__init__(part=part, rotation=rotation, align=align, mode=mode)

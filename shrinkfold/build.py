@@ -1,0 +1,209 @@
+"""``shrinkfold build``: source -> codes -> layout -> checks -> CAD -> files, atomically.
+
+The stages are functions of the modules they name; this module only sequences them, reports
+progress and writes the build folder of CONTRACT into a temporary sibling that replaces OUT when
+everything succeeded.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import platform
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from importlib import metadata
+from pathlib import Path
+from typing import Any, Final
+
+from shrinkfold.calibration import Calibration, assign_patterns, load_calibration
+from shrinkfold.checks import Check, first_failure, layout_checks, summary
+from shrinkfold.codes import Codes, read_codes, write_codes
+from shrinkfold.design import run_design_script
+from shrinkfold.errors import ShrinkfoldError, atomic_directory, atomic_write_text
+from shrinkfold.layout import Layout, layout_from_codes, write_layout
+
+SURFACE_SUFFIXES: Final = (".stl", ".obj", ".ply", ".step", ".stp", ".brep")
+SKIPPABLE: Final = ("sim", "masks", "report")
+
+
+@dataclass
+class BuildOptions:
+    """Everything ``shrinkfold build`` takes besides SOURCE (CONTRACT command line)."""
+
+    out: Path | None = None
+    assignments: Sequence[str] = ()
+    patch_size_mm: float | None = None
+    calibration: str | None = None
+    printer: str | None = None
+    skip: frozenset[str] = frozenset()
+    allow_failed_checks: bool = False
+    units: str = "mm"
+    argv: Sequence[str] = field(default_factory=lambda: list(sys.argv))
+
+
+@dataclass(frozen=True)
+class BuildResult:
+    out: Path
+    codes: Codes
+    layout: Layout
+    checks: list[Check]
+    seconds: float
+
+    @property
+    def ok(self) -> bool:
+        return not any(c.failed for c in self.checks)
+
+
+Progress = Callable[[str], None]
+
+
+def _quiet(_: str) -> None:
+    return None
+
+
+def load_source(source: Path, options: BuildOptions) -> tuple[str, Codes]:
+    """Turn SOURCE into (design name, codes without resolved patterns).
+
+    Raises:
+        ShrinkfoldError: missing/folder SOURCE, unknown kind, bad script or codes.
+    """
+    if not source.exists():
+        raise ShrinkfoldError(f"{source}: no such file")
+    if source.is_dir():
+        raise ShrinkfoldError(f"{source}: is a folder; SOURCE is a design script, codes or surface")
+    suffix = source.suffix.lower()
+    if suffix == ".py":
+        assignments = list(options.assignments)
+        if options.patch_size_mm is not None:
+            assignments.append(f"patch_size_mm={options.patch_size_mm!r}")
+        design = run_design_script(source, assignments)
+        return design.name, design.codes()
+    if suffix == ".json":
+        if options.assignments:
+            raise ShrinkfoldError(f"--set: {source} is a codes file, it has no parameters")
+        codes = read_codes(source)
+        if options.patch_size_mm is not None and options.patch_size_mm != codes.patch_size_mm:
+            raise ShrinkfoldError(
+                f"--patch-size {options.patch_size_mm:g}: {source} is laid out on "
+                f"{codes.patch_size_mm:g} mm patches; a codes file's grid cannot be resized"
+            )
+        return source.stem, codes
+    if suffix in SURFACE_SUFFIXES:
+        raise ShrinkfoldError(
+            f"{source}: target surfaces ({', '.join(SURFACE_SUFFIXES)}) need the surface mapper, "
+            f"which this version of shrinkfold does not have yet; give a design script (.py) or "
+            f"a codes file (.json)"
+        )
+    raise ShrinkfoldError(
+        f"{source}: unknown SOURCE kind {suffix or '(no suffix)'!r}; expected a design script "
+        f"(.py), a codes file (.json) or a surface ({', '.join(SURFACE_SUFFIXES)})"
+    )
+
+
+def resolve_calibration(codes: Codes, spec: str | None) -> tuple[Calibration, list[Check]]:
+    """The calibration a build uses, scaled to the codes' patch size, and a pin check."""
+    calibration = load_calibration(spec or codes.calibration.name)
+    scaled = calibration.for_patch_size(codes.patch_size_mm)
+    checks = []
+    pinned = codes.calibration.sha256
+    if pinned and pinned != calibration.sha256:
+        checks.append(
+            Check(
+                "calibration_match",
+                False,
+                f"codes were made with calibration {codes.calibration.name!r} sha256 "
+                f"{pinned[:12]}..., this build uses {calibration.name!r} "
+                f"{calibration.sha256[:12]}...; explicit patterns are kept as written",
+                severity="warning",
+            )
+        )
+    return scaled, checks
+
+
+def provenance(source: Path, options: BuildOptions, calibration: Calibration) -> dict[str, Any]:
+    def version(pkg: str) -> str | None:
+        try:
+            return metadata.version(pkg)
+        except metadata.PackageNotFoundError:
+            return None
+
+    return {
+        "command": list(options.argv),
+        "source": str(source),
+        "source_sha256": hashlib.sha256(source.read_bytes()).hexdigest(),
+        "calibration": {"name": calibration.name, "sha256": calibration.sha256},
+        "versions": {
+            "shrinkfold": version("shrinkfold"),
+            "python": platform.python_version(),
+            **{
+                pkg: version(pkg)
+                for pkg in ("numpy", "build123d", "cadquery-ocp", "manifold3d", "pillow")
+            },
+        },
+        "created_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+    }
+
+
+def build(source: Path | str, options: BuildOptions, progress: Progress = _quiet) -> BuildResult:
+    """Run the whole chain for SOURCE and write the build folder.
+
+    Raises:
+        ShrinkfoldError: bad input, or a failed check without ``allow_failed_checks``. OUT is
+            then left as it was.
+    """
+    from shrinkfold.masks.profile import load_profile
+
+    started = time.monotonic()
+    source = Path(source)
+    unknown = set(options.skip) - set(SKIPPABLE)
+    if unknown:
+        raise ShrinkfoldError(
+            f"--skip {','.join(sorted(unknown))}: unknown stage; stages: {', '.join(SKIPPABLE)}"
+        )
+    if options.units != "mm" and source.suffix.lower() in (".py", ".json"):
+        raise ShrinkfoldError(
+            f"--units {options.units}: {source} is in mm by definition (units apply to surfaces)"
+        )
+    progress(f"reading {source}")
+    name, codes = load_source(source, options)
+    out = Path(options.out) if options.out else Path("build") / name
+    calibration, checks = resolve_calibration(codes, options.calibration)
+    codes = assign_patterns(codes, calibration)
+    profile = load_profile(options.printer)
+    progress(f"layout: {len(codes.patches)} patches of {codes.patch_size_mm:g} mm")
+    layout = layout_from_codes(codes)
+    checks += layout_checks(codes, layout, calibration, profile.field_mm, profile.name)
+
+    progress("CAD: film and resin bodies (build123d)")
+    from shrinkfold.cad.manifold_check import manifold_checks
+    from shrinkfold.cad.sheet import build_sheet, export_sheet
+
+    bodies = build_sheet(layout)
+    cad_checks, _ = manifold_checks(bodies, layout)
+    checks += cad_checks
+    failure = first_failure(checks)
+    if failure is not None and not options.allow_failed_checks:
+        raise failure
+
+    with atomic_directory(out) as tmp:
+        progress("writing codes, layout, STEP and STL")
+        write_codes(codes, tmp / "codes.json")
+        write_layout(layout, tmp / "layout.json")
+        export_sheet(bodies, tmp, name)
+        atomic_write_text(tmp / "check.json", json.dumps(summary(checks), indent=1) + "\n")
+        atomic_write_text(tmp / "calibration.toml", calibration.text)
+        from shrinkfold.report.codes_map import write_codes_map
+
+        write_codes_map(
+            codes, layout, tmp, f"{name}: folding codes ({codes.patch_size_mm:g} mm patches)"
+        )
+        atomic_write_text(
+            tmp / "provenance.json",
+            json.dumps(provenance(source, options, calibration), indent=1) + "\n",
+        )
+    seconds = time.monotonic() - started
+    progress(f"done in {seconds:.1f} s")
+    return BuildResult(out=out, codes=codes, layout=layout, checks=checks, seconds=seconds)

@@ -1,0 +1,208 @@
+"""The ``shrinkfold`` command line (CONTRACT). Imports nothing heavy until a command runs.
+
+Exit codes: 0 success, 1 user error (one line ``shrinkfold: error: ...`` on stderr), 2 usage.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import NoReturn
+
+UNITS = ("mm", "cm", "m", "in")
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> NoReturn:
+        self.print_usage(sys.stderr)
+        self.exit(2, f"shrinkfold: usage error: {message}\n")
+
+
+def _common() -> _Parser:
+    common = _Parser(add_help=False)
+    common.add_argument("--debug", action="store_true", help="show tracebacks")
+    common.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    return common
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not value > 0 or value != value or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"{text} must be a positive number of mm")
+    return value
+
+
+def make_parser() -> argparse.ArgumentParser:
+    common = _common()
+    parser = _Parser(
+        prog="shrinkfold",
+        description="Design tool for 4D-printed self-folding shrink-film shells: folding codes, "
+        "parametric CAD, fold simulation, masks and print jobs.",
+        parents=[common],
+    )
+    sub = parser.add_subparsers(
+        dest="command", required=True, metavar="COMMAND", parser_class=_Parser
+    )
+
+    b = sub.add_parser(
+        "build",
+        parents=[common],
+        help="build a design script, codes file or surface into a build folder",
+        description="Build SOURCE (design script .py, codes .json, or surface) into OUT.",
+    )
+    b.add_argument("source", type=Path, metavar="SOURCE")
+    b.add_argument("-o", "--out", type=Path, help="build folder (default build/<SOURCE stem>)")
+    b.add_argument(
+        "--set",
+        dest="assignments",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="override a build() parameter of a design script (repeatable)",
+    )
+    b.add_argument("--patch-size", type=_positive_float, metavar="MM", help="patch edge L, mm")
+    b.add_argument(
+        "--element-mm", type=_positive_float, metavar="MM", help="simulation element edge"
+    )
+    b.add_argument("--calibration", metavar="FILE", help="calibration name or TOML file")
+    b.add_argument("--printer", metavar="NAME|FILE", help="printer profile (default mipsl_1080p)")
+    b.add_argument("--skip", default="", metavar="STAGES", help="comma list of sim,masks,report")
+    b.add_argument(
+        "--allow-failed-checks", action="store_true", help="write OUT even if checks fail"
+    )
+    b.add_argument("--optimize", action="store_true", help="closed-loop pattern optimisation")
+    b.add_argument("--units", choices=UNITS, default="mm", help="units of a surface SOURCE")
+    b.set_defaults(run=_cmd_build)
+
+    c = sub.add_parser(
+        "codes",
+        parents=[common],
+        help="describe a surface (or design) as folding codes",
+        description="Write the folding codes of SURFACE (or of a design script / codes file).",
+    )
+    c.add_argument("surface", type=Path, metavar="SURFACE")
+    c.add_argument("-o", "--out", type=Path, required=True, metavar="CODES.json")
+    c.add_argument("--patch-size", type=_positive_float, metavar="MM")
+    c.add_argument("--calibration", metavar="FILE")
+    c.add_argument("--units", choices=UNITS, default="mm")
+    c.set_defaults(run=_cmd_codes)
+
+    n = sub.add_parser(
+        "new",
+        parents=[common],
+        help="write a new design script from templates/",
+        description="Write NAME.py (or the path NAME) from a design template.",
+    )
+    n.add_argument("name", metavar="NAME")
+    n.add_argument("--template", default="grid", help="template name (templates/designs/*.py)")
+    n.set_defaults(run=_cmd_new)
+    return parser
+
+
+def _progress(quiet: bool) -> Callable[[str], None]:
+    start = time.monotonic()
+
+    def say(message: str) -> None:
+        if not quiet:
+            print(f"[{time.monotonic() - start:6.1f} s] {message}", file=sys.stderr, flush=True)
+
+    return say
+
+
+def _cmd_build(args: argparse.Namespace) -> int:
+    from shrinkfold.build import BuildOptions, build
+
+    if args.optimize:
+        from shrinkfold.errors import ShrinkfoldError
+
+        raise ShrinkfoldError("--optimize needs the fold simulator, which this version lacks")
+    options = BuildOptions(
+        out=args.out,
+        assignments=args.assignments,
+        patch_size_mm=args.patch_size,
+        calibration=args.calibration,
+        printer=args.printer,
+        skip=frozenset(s.strip() for s in args.skip.split(",") if s.strip()),
+        allow_failed_checks=args.allow_failed_checks,
+        units=args.units,
+    )
+    result = build(args.source, options, _progress(args.quiet))
+    failed = [c for c in result.checks if c.failed]
+    if failed and not args.quiet:
+        print(
+            f"shrinkfold: warning: {len(failed)} checks failed (written because of "
+            f"--allow-failed-checks): {failed[0].message()}",
+            file=sys.stderr,
+        )
+    print(result.out)
+    return 0
+
+
+def _cmd_codes(args: argparse.Namespace) -> int:
+    from shrinkfold.build import BuildOptions, load_source, resolve_calibration
+    from shrinkfold.calibration import assign_patterns
+    from shrinkfold.codes import write_codes
+
+    options = BuildOptions(patch_size_mm=args.patch_size, units=args.units)
+    _, codes = load_source(args.surface, options)
+    calibration, _ = resolve_calibration(codes, args.calibration)
+    write_codes(assign_patterns(codes, calibration), args.out)
+    print(args.out)
+    return 0
+
+
+def _cmd_new(args: argparse.Namespace) -> int:
+    from shrinkfold.errors import ShrinkfoldError, atomic_write_text
+    from shrinkfold.paths import templates_dir
+
+    folder = templates_dir() / "designs"
+    template = folder / f"{args.template}.py"
+    if not template.is_file():
+        names = ", ".join(sorted(p.stem for p in folder.glob("*.py")))
+        raise ShrinkfoldError(f"--template {args.template}: no such template (templates: {names})")
+    target = Path(args.name if args.name.endswith(".py") else f"{args.name}.py")
+    stem = target.stem
+    if not stem.isidentifier():
+        raise ShrinkfoldError(f"{args.name}: a design name must be a Python identifier")
+    if target.exists():
+        raise ShrinkfoldError(f"{target}: already exists; choose another name")
+    text = template.read_text(encoding="utf-8").replace("{{name}}", stem)
+    atomic_write_text(target, text)
+    print(target)
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the console script and of ``python -m shrinkfold``."""
+    parser = make_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.run(args))
+    except KeyboardInterrupt:
+        print("shrinkfold: error: interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:
+        from shrinkfold.errors import ShrinkfoldError
+
+        if args.debug:
+            raise
+        if isinstance(exc, ShrinkfoldError):
+            print(f"shrinkfold: error: {exc}", file=sys.stderr)
+        else:
+            message = " ".join(str(exc).split()) or "no message"
+            print(
+                f"shrinkfold: error: internal error {type(exc).__name__}: {message} "
+                f"(rerun with --debug for the traceback)",
+                file=sys.stderr,
+            )
+        return 1
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,597 @@
+"""Folding codes: the typed model of ``codes.json`` (CONTRACT), its validating reader and writer.
+
+A design is a set of square patches on a grid of pitch ``patch_size_mm`` (L). Patch (row, col)
+covers ``x in [x0 + col*L, x0 + (col+1)*L]``, ``y in [y0 + row*L, ...]``, (x0, y0) the lower-left
+corner of the film outline's bounding box. The grid may be irregular at the outline: patches are a
+sparse set keyed by (row, col), and a patch cut by the outline is marked ``clipped``.
+
+Every error of the reader is a :class:`~shrinkfold.errors.ShrinkfoldError` naming the file, the
+patch (row, col) and the field.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any, Final, Literal, cast, get_args
+
+from shrinkfold.errors import ShrinkfoldError, atomic_write_text, where_patch
+from shrinkfold.rules import FLAT_PHI, GRID_TOL_MM
+
+CODES_VERSION: Final = 1
+
+PatchType = Literal["flat", "one_axis", "dual_axis"]
+Orientation = Literal["up", "down", "flat"]
+PatternKind = Literal["none", "bars", "cross"]
+Side = Literal["top", "bottom"]
+
+PATCH_TYPES: Final[tuple[str, ...]] = get_args(PatchType)
+ORIENTATIONS: Final[tuple[str, ...]] = get_args(Orientation)
+PATTERN_KINDS: Final[tuple[str, ...]] = get_args(PatternKind)
+SIDES: Final[tuple[str, ...]] = get_args(Side)
+
+#: Which side carries the resin for a given orientation (CONTRACT: ``up`` = pattern on the bottom).
+SIDE_FOR_ORIENTATION: Final[dict[str, Side]] = {"up": "bottom", "down": "top"}
+#: Which pattern kinds a patch type may carry.
+KINDS_FOR_TYPE: Final[dict[str, tuple[str, ...]]] = {
+    "flat": ("none",),
+    "one_axis": ("none", "bars"),
+    "dual_axis": ("none", "cross"),
+}
+
+Point = tuple[float, float]
+Ring = tuple[Point, ...]
+
+
+@dataclass(frozen=True)
+class FilmSettings:
+    """The film stack. Thicknesses in mm; ``shrink_ratio`` overrides the calibration's R."""
+
+    thickness_mm: float = 0.3
+    resin_thickness_mm: float = 0.1
+    shrink_ratio: float | None = None
+
+
+@dataclass(frozen=True)
+class CalibrationRef:
+    """Which calibration produced the patterns: a shipped name, optionally pinned by sha256."""
+
+    name: str = "default"
+    sha256: str | None = None
+
+
+@dataclass(frozen=True)
+class Piece:
+    """One connected piece of film: outer ring counter-clockwise, holes clockwise (mm)."""
+
+    outer: Ring
+    holes: tuple[Ring, ...] = ()
+
+
+@dataclass(frozen=True)
+class Pattern:
+    """The resin constraint pattern of one patch (CONTRACT: pattern geometry).
+
+    Attributes:
+        kind: ``none``, ``bars`` (one-axis) or ``cross`` (dual-axis).
+        side: ``top`` or ``bottom``; None only for ``none``.
+        bar_width_mm: width of each bar or of both cross arms (l1 / l2 in the paper).
+        count: number of parallel bars (bars only; the paper uses 3).
+        length_mm: bar length; None = through the whole patch.
+        arm_length_mm: cross arm length; None = L - 1 mm.
+        params: reserved for further pattern families.
+    """
+
+    kind: PatternKind = "none"
+    side: Side | None = None
+    bar_width_mm: float | None = None
+    count: int = 3
+    length_mm: float | None = None
+    arm_length_mm: float | None = None
+    params: Mapping[str, Any] = field(default_factory=dict)
+
+
+NO_PATTERN: Final = Pattern()
+
+
+@dataclass(frozen=True)
+class Patch:
+    """One folding unit (paper Sec. 2.2): type, axis (deg from +x), caliper phi, orientation."""
+
+    row: int
+    col: int
+    center_mm: Point
+    type: PatchType
+    axis_deg: float = 0.0
+    phi: float = 0.0
+    orientation: Orientation = "flat"
+    clipped: bool = False
+    pattern: Pattern | None = None
+    label: str | None = None
+
+    @property
+    def key(self) -> tuple[int, int]:
+        return (self.row, self.col)
+
+    @property
+    def where(self) -> str:
+        return where_patch(self.row, self.col)
+
+
+@dataclass(frozen=True)
+class Codes:
+    """The whole ``codes.json``: grid pitch, film, calibration reference, outline and patches."""
+
+    patch_size_mm: float
+    patches: tuple[Patch, ...]
+    film: FilmSettings = FilmSettings()
+    calibration: CalibrationRef = CalibrationRef()
+    outline: tuple[Piece, ...] | None = None
+    version: int = CODES_VERSION
+    units: str = "mm"
+
+    def patch(self, row: int, col: int) -> Patch:
+        for p in self.patches:
+            if p.row == row and p.col == col:
+                return p
+        raise KeyError((row, col))
+
+    def origin(self) -> Point:
+        """(x0, y0): the lower-left corner of the outline's bounding box (mm)."""
+        return grid_origin(self.patch_size_mm, self.patches, self.outline)
+
+    def with_patches(self, patches: Iterable[Patch]) -> Codes:
+        return replace(self, patches=tuple(patches))
+
+
+def grid_origin(
+    patch_size_mm: float, patches: Sequence[Patch], outline: Sequence[Piece] | None
+) -> Point:
+    """The grid origin (x0, y0) in mm: outline bbox corner, else derived from the patch centres."""
+    if outline:
+        xs = [x for piece in outline for x, _ in piece.outer]
+        ys = [y for piece in outline for _, y in piece.outer]
+        return (min(xs), min(ys))
+    if not patches:
+        return (0.0, 0.0)
+    L = patch_size_mm
+    return (
+        min(p.center_mm[0] - (p.col + 0.5) * L for p in patches),
+        min(p.center_mm[1] - (p.row + 0.5) * L for p in patches),
+    )
+
+
+def grid_center(origin: Point, patch_size_mm: float, row: int, col: int) -> Point:
+    """Centre of the full square of patch (row, col), mm."""
+    return (origin[0] + (col + 0.5) * patch_size_mm, origin[1] + (row + 0.5) * patch_size_mm)
+
+
+# ----------------------------------------------------------------------------------------------
+# Reading
+
+
+class _Reader:
+    """Validates one decoded JSON document; every failure names ``source``, the patch and field."""
+
+    def __init__(self, source: str) -> None:
+        self.source = source
+
+    def fail(self, where: str | None, message: str) -> ShrinkfoldError:
+        parts = [self.source] + ([where] if where else []) + [message]
+        return ShrinkfoldError(": ".join(parts))
+
+    def number(
+        self,
+        obj: Mapping[str, Any],
+        key: str,
+        where: str | None,
+        *,
+        positive: bool = False,
+        minimum: float | None = None,
+        default: float | None = None,
+    ) -> float:
+        if key not in obj:
+            if default is not None:
+                return default
+            raise self.fail(where, f"field '{key}' is missing")
+        value = obj[key]
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise self.fail(where, f"field '{key}' must be a number, got {json.dumps(value)}")
+        value = float(value)
+        if not math.isfinite(value):
+            raise self.fail(where, f"field '{key}' is {value}, not a finite number")
+        if positive and value <= 0:
+            raise self.fail(where, f"field '{key}' must be > 0, got {value:g}")
+        if minimum is not None and value < minimum:
+            raise self.fail(where, f"field '{key}' must be >= {minimum:g}, got {value:g}")
+        return value
+
+    def integer(self, obj: Mapping[str, Any], key: str, where: str | None, minimum: int) -> int:
+        if key not in obj:
+            raise self.fail(where, f"field '{key}' is missing")
+        value = obj[key]
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise self.fail(where, f"field '{key}' must be an integer, got {json.dumps(value)}")
+        if value < minimum:
+            raise self.fail(where, f"field '{key}' must be >= {minimum}, got {value}")
+        return value
+
+    def choice(
+        self, obj: Mapping[str, Any], key: str, where: str | None, allowed: Sequence[str]
+    ) -> str:
+        if key not in obj:
+            raise self.fail(where, f"field '{key}' is missing")
+        value = obj[key]
+        if value not in allowed:
+            raise self.fail(
+                where, f"field '{key}' is {json.dumps(value)}; allowed: {', '.join(allowed)}"
+            )
+        return cast(str, value)
+
+    def mapping(self, value: Any, what: str, where: str | None) -> Mapping[str, Any]:
+        if not isinstance(value, dict):
+            raise self.fail(where, f"{what} must be an object, got {type(value).__name__}")
+        return value
+
+    def ring(self, value: Any, where: str) -> Ring:
+        if not isinstance(value, list) or len(value) < 3:
+            raise self.fail(where, "a ring needs at least 3 [x, y] points")
+        points: list[Point] = []
+        for i, pt in enumerate(value):
+            ok = (
+                isinstance(pt, list)
+                and len(pt) == 2
+                and all(isinstance(c, int | float) and not isinstance(c, bool) for c in pt)
+                and all(math.isfinite(float(c)) for c in pt)
+            )
+            if not ok:
+                raise self.fail(where, f"point {i} must be [x, y] finite numbers, got {pt!r}")
+            points.append((float(pt[0]), float(pt[1])))
+        return tuple(points)
+
+    # -- sections --------------------------------------------------------------------------
+
+    def codes(self, doc: Any) -> Codes:
+        doc = self.mapping(doc, "the document", None)
+        if "version" not in doc:
+            raise self.fail(None, "field 'version' is missing (this shrinkfold reads version 1)")
+        if doc["version"] != CODES_VERSION:
+            raise self.fail(
+                None,
+                f"codes version {json.dumps(doc['version'])} is not supported "
+                f"(this shrinkfold reads version {CODES_VERSION})",
+            )
+        units = doc.get("units", "mm")
+        if units != "mm":
+            raise self.fail(None, f"units {json.dumps(units)}: codes files are in mm")
+        L = self.number(doc, "patch_size_mm", None, positive=True)
+        film = self.film(doc.get("film", {}))
+        calibration = self.calibration(doc.get("calibration", "default"))
+        outline = self.outline(doc["outline"]) if doc.get("outline") is not None else None
+        raw_patches = doc.get("patches")
+        if not isinstance(raw_patches, list):
+            raise self.fail(None, "field 'patches' must be a list")
+        patches = tuple(self.patch(p, i) for i, p in enumerate(raw_patches))
+        if not patches and not outline:
+            raise self.fail(None, "no patches and no outline: nothing to build")
+        self.check_grid(L, patches, outline)
+        return Codes(
+            patch_size_mm=L,
+            patches=patches,
+            film=film,
+            calibration=calibration,
+            outline=outline,
+        )
+
+    def film(self, raw: Any) -> FilmSettings:
+        obj = self.mapping(raw, "field 'film'", "film")
+        ratio = None
+        if obj.get("shrink_ratio") is not None:
+            ratio = self.number(obj, "shrink_ratio", "film", positive=True)
+            if ratio > 1:
+                raise self.fail("film", f"field 'shrink_ratio' must be in (0, 1], got {ratio:g}")
+        return FilmSettings(
+            thickness_mm=self.number(obj, "thickness_mm", "film", positive=True, default=0.3),
+            resin_thickness_mm=self.number(
+                obj, "resin_thickness_mm", "film", positive=True, default=0.1
+            ),
+            shrink_ratio=ratio,
+        )
+
+    def calibration(self, raw: Any) -> CalibrationRef:
+        if isinstance(raw, str):
+            return CalibrationRef(name=raw)
+        obj = self.mapping(raw, "field 'calibration'", "calibration")
+        name = obj.get("name")
+        sha = obj.get("sha256")
+        if not isinstance(name, str) or not name:
+            raise self.fail("calibration", "field 'name' must be a non-empty string")
+        if sha is not None and not (isinstance(sha, str) and len(sha) == 64):
+            raise self.fail("calibration", "field 'sha256' must be 64 hex digits")
+        return CalibrationRef(name=name, sha256=sha)
+
+    def outline(self, raw: Any) -> tuple[Piece, ...]:
+        if not isinstance(raw, list) or not raw:
+            raise self.fail("outline", "must be a non-empty list of pieces")
+        pieces = []
+        for i, item in enumerate(raw):
+            where = f"outline piece {i}"
+            obj = self.mapping(item, "a piece", where)
+            holes_raw = obj.get("holes", [])
+            if not isinstance(holes_raw, list):
+                raise self.fail(where, "field 'holes' must be a list of rings")
+            pieces.append(
+                Piece(
+                    outer=self.ring(obj.get("outer"), f"{where} outer"),
+                    holes=tuple(self.ring(h, f"{where} hole {j}") for j, h in enumerate(holes_raw)),
+                )
+            )
+        return tuple(pieces)
+
+    def patch(self, raw: Any, index: int) -> Patch:
+        obj = self.mapping(raw, f"patch {index}", f"patch {index}")
+        row = self.integer(obj, "row", f"patch {index}", 0)
+        col = self.integer(obj, "col", f"patch {index}", 0)
+        where = where_patch(row, col)
+        center = obj.get("center_mm")
+        if not (
+            isinstance(center, list)
+            and len(center) == 2
+            and all(isinstance(c, int | float) and not isinstance(c, bool) for c in center)
+            and all(math.isfinite(float(c)) for c in center)
+        ):
+            raise self.fail(where, f"field 'center_mm' must be [x, y] in mm, got {center!r}")
+        ptype = cast(PatchType, self.choice(obj, "type", where, PATCH_TYPES))
+        axis = self.number(obj, "axis_deg", where, default=0.0)
+        phi = self.number(obj, "phi", where, default=0.0 if ptype == "flat" else None)
+        if phi < 0:
+            raise self.fail(where, f"field 'phi' must be >= 0, got {phi:g}")
+        orientation = cast(
+            Orientation,
+            self.choice(obj, "orientation", where, ORIENTATIONS)
+            if "orientation" in obj or ptype != "flat"
+            else "flat",
+        )
+        clipped = obj.get("clipped", False)
+        if not isinstance(clipped, bool):
+            raise self.fail(where, f"field 'clipped' must be true or false, got {clipped!r}")
+        label = obj.get("label")
+        if label is not None and not isinstance(label, str):
+            raise self.fail(where, "field 'label' must be a string")
+        pattern = self.pattern(obj["pattern"], where) if obj.get("pattern") is not None else None
+        patch = Patch(
+            row=row,
+            col=col,
+            center_mm=(float(center[0]), float(center[1])),
+            type=ptype,
+            axis_deg=axis,
+            phi=phi,
+            orientation=orientation,
+            clipped=clipped,
+            pattern=pattern,
+            label=label,
+        )
+        try:
+            validate_patch(patch)
+        except ValueError as exc:
+            raise self.fail(where, str(exc)) from None
+        return patch
+
+    def pattern(self, raw: Any, where: str) -> Pattern:
+        obj = self.mapping(raw, "field 'pattern'", where)
+        w = f"{where} pattern"
+        kind = cast(PatternKind, self.choice(obj, "kind", w, PATTERN_KINDS))
+        params = obj.get("params", {})
+        if not isinstance(params, dict):
+            raise self.fail(w, "field 'params' must be an object")
+        if kind == "none":
+            return Pattern(params=params)
+        side = cast(Side, self.choice(obj, "side", w, SIDES))
+        width = self.number(obj, "bar_width_mm", w, positive=True)
+        if kind == "bars":
+            count = self.integer(obj, "count", w, 1) if "count" in obj else 3
+            length = (
+                self.number(obj, "length_mm", w, positive=True)
+                if obj.get("length_mm") is not None
+                else None
+            )
+            return Pattern(kind, side, width, count=count, length_mm=length, params=params)
+        if "count" in obj:
+            raise self.fail(w, "a cross has no field 'count'")
+        arm = (
+            self.number(obj, "arm_length_mm", w, positive=True)
+            if obj.get("arm_length_mm") is not None
+            else None
+        )
+        return Pattern(kind, side, width, arm_length_mm=arm, params=params)
+
+    def check_grid(
+        self, L: float, patches: Sequence[Patch], outline: Sequence[Piece] | None
+    ) -> None:
+        seen: set[tuple[int, int]] = set()
+        for p in patches:
+            if p.key in seen:
+                raise self.fail(p.where, "duplicate (row, col): each patch may appear once")
+            seen.add(p.key)
+        if (
+            not outline
+            and patches
+            and (min(p.row for p in patches) != 0 or min(p.col for p in patches) != 0)
+        ):
+            raise self.fail(
+                None,
+                "without an outline the film is the union of the patch squares, so the lowest "
+                "row and col must be 0 (the grid starts at the film's bounding-box corner)",
+            )
+        origin = grid_origin(L, patches, outline)
+        for p in patches:
+            expected = grid_center(origin, L, p.row, p.col)
+            if max(
+                abs(a - b) for a, b in zip(p.center_mm, expected, strict=True)
+            ) > GRID_TOL_MM * max(1.0, L):
+                raise self.fail(
+                    p.where,
+                    f"field 'center_mm' {list(p.center_mm)} is not the grid centre "
+                    f"[{expected[0]:g}, {expected[1]:g}] (origin = outline bbox corner "
+                    f"[{origin[0]:g}, {origin[1]:g}], patch size {L:g} mm)",
+                )
+
+
+def validate_patch(patch: Patch) -> None:
+    """Check a patch's internal consistency (CONTRACT rules).
+
+    Raises:
+        ValueError: with a message naming the field (the caller adds file and patch).
+    """
+    if patch.type == "flat":
+        if patch.phi != 0.0:
+            raise ValueError(f"a flat patch carries phi 0.0, got {patch.phi:g}")
+        if patch.orientation != "flat":
+            raise ValueError(f"a flat patch has orientation 'flat', got '{patch.orientation}'")
+        if patch.pattern is not None and patch.pattern.kind != "none":
+            raise ValueError(f"a flat patch has no pattern, got kind '{patch.pattern.kind}'")
+        return
+    upper = 180.0 if patch.type == "one_axis" else 90.0
+    if not 0.0 <= patch.axis_deg < upper:
+        raise ValueError(
+            f"field 'axis_deg' {patch.axis_deg:g} is outside [0, {upper:g}) for {patch.type}"
+        )
+    if patch.phi < FLAT_PHI:
+        raise ValueError(
+            f"field 'phi' {patch.phi:g} is below the flat threshold {FLAT_PHI} "
+            f"for a {patch.type} patch (make it flat)"
+        )
+    if patch.orientation == "flat":
+        raise ValueError(f"a {patch.type} patch needs orientation 'up' or 'down'")
+    pattern = patch.pattern
+    if pattern is None:
+        return
+    if pattern.kind not in KINDS_FOR_TYPE[patch.type]:
+        raise ValueError(
+            f"pattern kind '{pattern.kind}' does not fit a {patch.type} patch "
+            f"(allowed: {', '.join(KINDS_FOR_TYPE[patch.type])})"
+        )
+    if pattern.kind != "none" and pattern.side != SIDE_FOR_ORIENTATION[patch.orientation]:
+        raise ValueError(
+            f"pattern side '{pattern.side}' disagrees with orientation '{patch.orientation}' "
+            f"(an '{patch.orientation}' patch has its resin on the "
+            f"{SIDE_FOR_ORIENTATION[patch.orientation]})"
+        )
+
+
+def parse_codes(doc: Any, source: str = "codes") -> Codes:
+    """Validate a decoded ``codes.json`` document into :class:`Codes`."""
+    return _Reader(source).codes(doc)
+
+
+def read_codes(path: Path | str) -> Codes:
+    """Read and validate ``codes.json``.
+
+    Raises:
+        ShrinkfoldError: naming the file, the patch (row, col) and the field.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ShrinkfoldError(f"{path}: cannot read: {exc.strerror}") from None
+    except UnicodeDecodeError:
+        raise ShrinkfoldError(f"{path}: not a UTF-8 text file") from None
+    try:
+        doc = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ShrinkfoldError(
+            f"{path}: line {exc.lineno} column {exc.colno}: malformed JSON: {exc.msg}"
+        ) from None
+    return parse_codes(doc, str(path))
+
+
+# ----------------------------------------------------------------------------------------------
+# Writing
+
+
+def _num(x: float) -> float:
+    """Round to 1e-6 mm so files are stable and readable."""
+    return round(float(x), 6)
+
+
+def _pattern_json(p: Pattern) -> dict[str, Any]:
+    out: dict[str, Any] = {"kind": p.kind}
+    if p.kind != "none":
+        out["side"] = p.side
+        out["bar_width_mm"] = _num(cast(float, p.bar_width_mm))
+    if p.kind == "bars":
+        out["count"] = p.count
+        if p.length_mm is not None:
+            out["length_mm"] = _num(p.length_mm)
+    if p.kind == "cross" and p.arm_length_mm is not None:
+        out["arm_length_mm"] = _num(p.arm_length_mm)
+    if p.params:
+        out["params"] = dict(p.params)
+    return out
+
+
+def codes_to_json(codes: Codes) -> dict[str, Any]:
+    """The CONTRACT JSON object for ``codes``."""
+    film: dict[str, Any] = {
+        "thickness_mm": _num(codes.film.thickness_mm),
+        "resin_thickness_mm": _num(codes.film.resin_thickness_mm),
+    }
+    if codes.film.shrink_ratio is not None:
+        film["shrink_ratio"] = _num(codes.film.shrink_ratio)
+    calibration: str | dict[str, Any] = (
+        {"name": codes.calibration.name, "sha256": codes.calibration.sha256}
+        if codes.calibration.sha256
+        else codes.calibration.name
+    )
+    doc: dict[str, Any] = {
+        "version": codes.version,
+        "units": codes.units,
+        "patch_size_mm": _num(codes.patch_size_mm),
+        "film": film,
+        "calibration": calibration,
+    }
+    if codes.outline is not None:
+        doc["outline"] = [
+            {
+                "outer": [[_num(x), _num(y)] for x, y in piece.outer],
+                "holes": [[[_num(x), _num(y)] for x, y in h] for h in piece.holes],
+            }
+            for piece in codes.outline
+        ]
+    patches = []
+    for p in sorted(codes.patches, key=lambda q: q.key):
+        item: dict[str, Any] = {
+            "row": p.row,
+            "col": p.col,
+            "center_mm": [_num(p.center_mm[0]), _num(p.center_mm[1])],
+            "type": p.type,
+            "axis_deg": _num(p.axis_deg),
+            "phi": _num(p.phi),
+            "orientation": p.orientation,
+            "clipped": p.clipped,
+        }
+        if p.pattern is not None:
+            item["pattern"] = _pattern_json(p.pattern)
+        if p.label is not None:
+            item["label"] = p.label
+        patches.append(item)
+    doc["patches"] = patches
+    return doc
+
+
+def dumps_codes(codes: Codes) -> str:
+    """``codes.json`` text: one patch per line, so diffs of hand edits stay readable."""
+    doc = codes_to_json(codes)
+    patches = doc.pop("patches")
+    head = json.dumps(doc, indent=1)[:-2]
+    body = ",\n".join("  " + json.dumps(p) for p in patches)
+    return f'{head},\n "patches": [\n{body}\n ]\n}}\n'
+
+
+def write_codes(codes: Codes, path: Path | str) -> None:
+    """Write ``codes.json`` atomically."""
+    atomic_write_text(Path(path), dumps_codes(codes))

@@ -1,0 +1,350 @@
+"""Codes -> the 2D layout: film pieces and the resin polygons of each side.
+
+The layout is the one source that CAD, the simulator and the masks read (``layout.json``). Polygon
+work is done with manifold3d's ``CrossSection`` (Clipper2: exact integer booleans and offsets).
+
+Pattern geometry (CONTRACT): drawn in the patch's frame (origin at ``center_mm``, u along the
+folding axis, v perpendicular), then clipped to the patch square and the film outline.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Final
+
+import manifold3d as mf
+import numpy as np
+from numpy.typing import NDArray
+
+from shrinkfold.calibration import default_arm_length
+from shrinkfold.codes import Codes, Patch, Pattern, Piece, Side
+from shrinkfold.errors import ShrinkfoldError, atomic_write_text
+from shrinkfold.rules import AREA_EPS_MM2
+
+LAYOUT_VERSION: Final = 1
+
+Array2 = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class Polygon:
+    """A polygon with holes. ``outer``: (n, 2) float64 mm, counter-clockwise; holes clockwise."""
+
+    outer: Array2
+    holes: tuple[Array2, ...] = ()
+
+    @property
+    def area(self) -> float:
+        return ring_area(self.outer) + sum(ring_area(h) for h in self.holes)
+
+    def rings(self) -> list[Array2]:
+        return [self.outer, *self.holes]
+
+
+@dataclass(frozen=True)
+class ResinRegion:
+    """The resin of one patch on one side: its polygons (a patch's bars are several)."""
+
+    patch: tuple[int, int]
+    polygons: tuple[Polygon, ...]
+
+    @property
+    def area(self) -> float:
+        return sum(p.area for p in self.polygons)
+
+
+@dataclass(frozen=True)
+class RegistrationHole:
+    """A hole cut in the film to align the turned-over sheet (never resin). mm."""
+
+    x: float
+    y: float
+    diameter_mm: float
+
+
+@dataclass(frozen=True)
+class Layout:
+    """The flat part in the CONTRACT frame (mm): film pieces, resin per side, z ranges.
+
+    Attributes:
+        pieces: film pieces (outer CCW, holes CW).
+        resin: ``{"top": [...], "bottom": [...]}`` regions, one per patterned patch.
+        z: ``{"film": (0, t), "top": (t, t + r), "bottom": (-r, 0)}``.
+        patch_size_mm: grid pitch L.
+        origin: (x0, y0) grid origin.
+    """
+
+    pieces: tuple[Polygon, ...]
+    resin: dict[str, tuple[ResinRegion, ...]]
+    z: dict[str, tuple[float, float]]
+    patch_size_mm: float
+    origin: tuple[float, float]
+    registration: tuple[RegistrationHole, ...] = field(default=())
+
+    @property
+    def film_area(self) -> float:
+        return sum(p.area for p in self.pieces)
+
+    def resin_area(self, side: str) -> float:
+        return sum(r.area for r in self.resin[side])
+
+    def thickness(self, body: str) -> float:
+        lo, hi = self.z[body]
+        return hi - lo
+
+    def bounds(self) -> tuple[float, float, float, float]:
+        """(xmin, ymin, xmax, ymax) of the film in mm."""
+        pts = np.concatenate([p.outer for p in self.pieces])
+        return (
+            float(pts[:, 0].min()),
+            float(pts[:, 1].min()),
+            float(pts[:, 0].max()),
+            float(pts[:, 1].max()),
+        )
+
+
+# ----------------------------------------------------------------------------------------------
+# Polygon helpers on CrossSection
+
+
+def ring_area(ring: Array2) -> float:
+    """Signed shoelace area of an (n, 2) ring (positive = counter-clockwise), mm^2."""
+    x, y = ring[:, 0], ring[:, 1]
+    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
+
+
+def cross_section(polygons: Iterable[Polygon]) -> mf.CrossSection:
+    """Polygons -> one CrossSection (union; holes by orientation)."""
+    rings = [np.ascontiguousarray(r, dtype=np.float64) for p in polygons for r in p.rings()]
+    if not rings:
+        return mf.CrossSection()
+    return mf.CrossSection(rings, mf.FillRule.NonZero)
+
+
+def polygons_of(cs: mf.CrossSection) -> tuple[Polygon, ...]:
+    """CrossSection -> polygons with holes, outer CCW / holes CW, sorted for determinism."""
+    out = []
+    for part in cs.decompose():
+        rings = [np.asarray(r, dtype=np.float64) for r in part.to_polygons()]
+        rings = [r for r in rings if abs(ring_area(r)) > AREA_EPS_MM2]
+        outers = [r for r in rings if ring_area(r) > 0]
+        holes = [r for r in rings if ring_area(r) < 0]
+        if len(outers) != 1:  # decompose() gives connected parts: one outer ring each
+            raise AssertionError(f"a connected cross-section with {len(outers)} outer rings")
+        out.append(Polygon(_canonical(outers[0]), tuple(_canonical(h) for h in holes)))
+    out.sort(
+        key=lambda p: (round(float(p.outer[:, 1].min()), 6), round(float(p.outer[:, 0].min()), 6))
+    )
+    return tuple(out)
+
+
+def _canonical(ring: Array2) -> Array2:
+    """Start a ring at its lowest-leftmost vertex so equal shapes give equal arrays."""
+    key = np.lexsort((ring[:, 0].round(9), ring[:, 1].round(9)))
+    return np.roll(ring, -int(key[0]), axis=0)
+
+
+def square(center: tuple[float, float], size: float) -> mf.CrossSection:
+    """An axis-aligned square of side ``size`` centred at ``center`` (mm)."""
+    return mf.CrossSection.square((size, size), center=True).translate(center)
+
+
+def piece_polygon(piece: Piece) -> Polygon:
+    """A codes outline piece as a polygon, re-oriented (outer CCW, holes CW)."""
+    outer = np.asarray(piece.outer, dtype=np.float64)
+    if ring_area(outer) < 0:
+        outer = outer[::-1]
+    holes = []
+    for h in piece.holes:
+        hole = np.asarray(h, dtype=np.float64)
+        holes.append(hole[::-1] if ring_area(hole) > 0 else hole)
+    return Polygon(outer, tuple(holes))
+
+
+# ----------------------------------------------------------------------------------------------
+# Pattern geometry
+
+
+def _rect(u0: float, u1: float, v0: float, v1: float) -> Array2:
+    return np.array([[u0, v0], [u1, v0], [u1, v1], [u0, v1]], dtype=np.float64)
+
+
+def pattern_local(pattern: Pattern, patch_size_mm: float) -> list[Array2]:
+    """The unclipped pattern rings in the patch frame (u along the axis, v across), mm.
+
+    Bars: ``count`` rectangles of width w centred at u = (i + 0.5)/count * L - L/2, running along
+    v (perpendicular to the axis), ``length_mm`` long (default: beyond the square, so clipping
+    makes them run through the whole patch). Cross: one arm along u, one along v.
+    """
+    L = patch_size_mm
+    if pattern.kind == "none":
+        return []
+    w = float(pattern.bar_width_mm or 0.0)
+    if pattern.kind == "bars":
+        half = 0.5 * (pattern.length_mm if pattern.length_mm is not None else 2.0 * L)
+        centres = [(i + 0.5) / pattern.count * L - L / 2 for i in range(pattern.count)]
+        return [_rect(c - w / 2, c + w / 2, -half, half) for c in centres]
+    if pattern.kind == "cross":
+        arm = pattern.arm_length_mm if pattern.arm_length_mm is not None else default_arm_length(L)
+        return [_rect(-arm / 2, arm / 2, -w / 2, w / 2), _rect(-w / 2, w / 2, -arm / 2, arm / 2)]
+    raise ShrinkfoldError(f"pattern kind {pattern.kind!r} has no geometry")
+
+
+def frame_to_world(
+    rings: Sequence[Array2], center: tuple[float, float], axis_deg: float
+) -> list[Array2]:
+    """Rotate patch-frame rings by the axis angle and move them to the patch centre (mm, deg)."""
+    a = math.radians(axis_deg)
+    rot = np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]])
+    c = np.asarray(center, dtype=np.float64)
+    return [r @ rot.T + c for r in rings]
+
+
+def patch_pattern(
+    patch: Patch, patch_size_mm: float, clip: mf.CrossSection | None = None
+) -> mf.CrossSection:
+    """The resin of one patch in world coordinates, clipped to its square (and ``clip``)."""
+    if patch.pattern is None or patch.pattern.kind == "none":
+        return mf.CrossSection()
+    rings = frame_to_world(
+        pattern_local(patch.pattern, patch_size_mm), patch.center_mm, patch.axis_deg
+    )
+    cs = mf.CrossSection([np.ascontiguousarray(r) for r in rings], mf.FillRule.NonZero)
+    cs = cs ^ square(patch.center_mm, patch_size_mm)
+    if clip is not None:
+        cs = cs ^ clip
+    return cs
+
+
+# ----------------------------------------------------------------------------------------------
+# Codes -> layout
+
+
+def layout_from_codes(codes: Codes) -> Layout:
+    """Build the 2D layout of a resolved codes set (every patch has its pattern).
+
+    The film is the outline's pieces or, without an outline, the union of the patch squares.
+    """
+    L = codes.patch_size_mm
+    if codes.outline:
+        film = cross_section(piece_polygon(p) for p in codes.outline)
+    else:
+        film = mf.CrossSection.batch_boolean(
+            [square(p.center_mm, L) for p in codes.patches], mf.OpType.Add
+        )
+    pieces = polygons_of(film)
+    if not pieces:
+        raise ShrinkfoldError("codes: the film outline is empty")
+    resin: dict[str, list[ResinRegion]] = {"top": [], "bottom": []}
+    for patch in sorted(codes.patches, key=lambda q: q.key):
+        if patch.pattern is None or patch.pattern.kind == "none":
+            continue
+        polys = polygons_of(patch_pattern(patch, L, film))
+        if polys:
+            side: Side = patch.pattern.side or "top"
+            resin[side].append(ResinRegion(patch.key, polys))
+    t, r = codes.film.thickness_mm, codes.film.resin_thickness_mm
+    return Layout(
+        pieces=pieces,
+        resin={k: tuple(v) for k, v in resin.items()},
+        z={"film": (0.0, t), "top": (t, t + r), "bottom": (-r, 0.0)},
+        patch_size_mm=L,
+        origin=codes.origin(),
+    )
+
+
+def clipped_flags(codes: Codes) -> dict[tuple[int, int], bool]:
+    """Which patches the film outline cuts (their square is not wholly film)."""
+    if not codes.outline:
+        return {p.key: False for p in codes.patches}
+    film = cross_section(piece_polygon(p) for p in codes.outline)
+    L = codes.patch_size_mm
+    return {
+        p.key: (square(p.center_mm, L) ^ film).area() < L * L - AREA_EPS_MM2 for p in codes.patches
+    }
+
+
+# ----------------------------------------------------------------------------------------------
+# layout.json
+
+
+def _ring_json(ring: Array2) -> list[list[float]]:
+    return [[round(float(x), 6), round(float(y), 6)] for x, y in ring]
+
+
+def _poly_json(p: Polygon) -> dict[str, Any]:
+    return {"outer": _ring_json(p.outer), "holes": [_ring_json(h) for h in p.holes]}
+
+
+def layout_to_json(layout: Layout) -> dict[str, Any]:
+    """The CONTRACT ``layout.json`` object (a region of several polygons: one entry each)."""
+    return {
+        "version": LAYOUT_VERSION,
+        "units": "mm",
+        "patch_size_mm": layout.patch_size_mm,
+        "origin": list(layout.origin),
+        "z": {k: list(v) for k, v in layout.z.items()},
+        "pieces": [_poly_json(p) for p in layout.pieces],
+        "resin": {
+            side: [
+                {"patch": list(region.patch), **_poly_json(poly)}
+                for region in regions
+                for poly in region.polygons
+            ]
+            for side, regions in layout.resin.items()
+        },
+        "registration": [
+            {"x": h.x, "y": h.y, "diameter_mm": h.diameter_mm} for h in layout.registration
+        ],
+    }
+
+
+def layout_from_json(doc: dict[str, Any], source: str = "layout.json") -> Layout:
+    """Read back ``layout.json`` (as written by :func:`layout_to_json`)."""
+    try:
+        if doc.get("version") != LAYOUT_VERSION:
+            raise ShrinkfoldError(f"{source}: layout version {doc.get('version')!r} not supported")
+
+        def poly(obj: dict[str, Any]) -> Polygon:
+            return Polygon(
+                np.asarray(obj["outer"], dtype=np.float64),
+                tuple(np.asarray(h, dtype=np.float64) for h in obj.get("holes", [])),
+            )
+
+        resin: dict[str, tuple[ResinRegion, ...]] = {}
+        for side in ("top", "bottom"):
+            grouped: dict[tuple[int, int], list[Polygon]] = {}
+            for item in doc["resin"][side]:
+                grouped.setdefault((int(item["patch"][0]), int(item["patch"][1])), []).append(
+                    poly(item)
+                )
+            resin[side] = tuple(ResinRegion(k, tuple(v)) for k, v in grouped.items())
+        return Layout(
+            pieces=tuple(poly(p) for p in doc["pieces"]),
+            resin=resin,
+            z={k: (float(v[0]), float(v[1])) for k, v in doc["z"].items()},
+            patch_size_mm=float(doc["patch_size_mm"]),
+            origin=(float(doc["origin"][0]), float(doc["origin"][1])),
+            registration=tuple(
+                RegistrationHole(float(h["x"]), float(h["y"]), float(h["diameter_mm"]))
+                for h in doc.get("registration", [])
+            ),
+        )
+    except (KeyError, TypeError, ValueError, IndexError) as exc:
+        raise ShrinkfoldError(f"{source}: malformed layout: {exc!r}") from None
+
+
+def write_layout(layout: Layout, path: Path) -> None:
+    atomic_write_text(path, json.dumps(layout_to_json(layout), indent=1) + "\n")
+
+
+def read_layout(path: Path) -> Layout:
+    try:
+        doc = json.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, json.JSONDecodeError) as exc:
+        raise ShrinkfoldError(f"{path}: cannot read layout: {exc}") from None
+    return layout_from_json(doc, str(path))

@@ -1,0 +1,136 @@
+"""``make regen``: rebuild every design into ``outputs/`` and compare with the golden summaries.
+
+A summary is what a person would check by hand, rounded so that it is stable across machines:
+the STEP's named bodies with their volumes and bounding boxes (read back from the STEP itself),
+patch counts per type and pattern kind, resin areas per side, and the check status. STEP bytes are
+never compared. Later stages add their figures (mask pixel counts, Hausdorff) when they exist.
+"""
+
+from __future__ import annotations
+
+import argparse
+import difflib
+import json
+import sys
+from collections import Counter
+from pathlib import Path
+from typing import Any
+
+from shrinkfold.build import BuildOptions, build
+from shrinkfold.errors import ShrinkfoldError, atomic_write_text
+from shrinkfold.paths import PACKAGE_DIR
+
+ROOT = PACKAGE_DIR.parent
+GOLDEN_DIR = ROOT / "tests" / "golden"
+
+
+def _r(x: float, nd: int = 3) -> float:
+    return round(float(x), nd) + 0.0  # + 0.0 turns -0.0 into 0.0
+
+
+def step_summary(step: Path) -> dict[str, Any]:
+    """Named bodies of a STEP file with volume (mm^3) and bounding box (mm)."""
+    import build123d as bd
+
+    shape = bd.import_step(step)
+    out: dict[str, Any] = {}
+    for child in shape.children:
+        bb = child.bounding_box()
+        out[child.label] = {
+            "solids": len(child.solids()),
+            "volume_mm3": _r(child.volume),
+            "bbox_mm": [
+                _r(v) for v in (bb.min.X, bb.min.Y, bb.min.Z, bb.max.X, bb.max.Y, bb.max.Z)
+            ],
+        }
+    return out
+
+
+def build_summary(out: Path) -> dict[str, Any]:
+    """The golden summary of a build folder."""
+    codes = json.loads((out / "codes.json").read_text())
+    layout = json.loads((out / "layout.json").read_text())
+    check = json.loads((out / "check.json").read_text())
+    types = Counter(p["type"] for p in codes["patches"])
+    kinds = Counter(p.get("pattern", {}).get("kind", "none") for p in codes["patches"])
+    return {
+        "patch_size_mm": codes["patch_size_mm"],
+        "patches": {"total": len(codes["patches"]), **dict(sorted(types.items()))},
+        "patterns": dict(sorted(kinds.items())),
+        "pieces": len(layout["pieces"]),
+        "resin_patches": {
+            side: len({tuple(r["patch"]) for r in v}) for side, v in layout["resin"].items()
+        },
+        "step": step_summary(out / "flat.step"),
+        "check": {
+            "ok": check["ok"],
+            "failed": sorted(
+                {c["name"] for c in check["checks"] if not c["ok"] and "severity" not in c}
+            ),
+            "warnings": sorted(
+                {c["name"] for c in check["checks"] if c.get("severity") == "warning"}
+            ),
+        },
+        "files": sorted(p.name for p in out.iterdir()),
+    }
+
+
+def regen_design(script: Path, outputs: Path) -> dict[str, Any]:
+    """Build one design (checks allowed to fail: the golden file records the status)."""
+    result = build(
+        script,
+        BuildOptions(
+            out=outputs / script.stem, allow_failed_checks=True, argv=["regen", str(script)]
+        ),
+    )
+    return build_summary(result.out)
+
+
+def compare(name: str, summary: dict[str, Any], golden_dir: Path = GOLDEN_DIR) -> str:
+    """A unified diff between the golden summary and this one ('' when equal)."""
+    path = golden_dir / f"{name}.json"
+    new = json.dumps(summary, indent=1, sort_keys=True).splitlines()
+    if not path.exists():
+        return f"{path}: no golden summary (run make regen UPDATE=1)\n"
+    old = path.read_text().splitlines()
+    return "\n".join(
+        difflib.unified_diff(old, new, f"golden/{name}.json", f"outputs/{name}", lineterm="")
+    )
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m shrinkfold.regen")
+    parser.add_argument("--update", action="store_true", help="rewrite the golden summaries")
+    parser.add_argument("--outputs", type=Path, default=ROOT / "outputs")
+    parser.add_argument("designs", nargs="*", type=Path)
+    args = parser.parse_args(argv)
+    scripts = args.designs or sorted((ROOT / "designs").glob("*.py"))
+    changed = 0
+    for script in scripts:
+        try:
+            summary = regen_design(script, args.outputs)
+        except ShrinkfoldError as exc:
+            print(f"shrinkfold: error: {exc}", file=sys.stderr)
+            return 1
+        if args.update:
+            GOLDEN_DIR.mkdir(parents=True, exist_ok=True)
+            atomic_write_text(
+                GOLDEN_DIR / f"{script.stem}.json",
+                json.dumps(summary, indent=1, sort_keys=True) + "\n",
+            )
+            print(f"{script.stem}: golden summary written")
+            continue
+        diff = compare(script.stem, summary)
+        if diff:
+            changed += 1
+            print(f"{script.stem}: CHANGED\n{diff}")
+        else:
+            print(f"{script.stem}: unchanged")
+    if changed:
+        print(f"{changed} design(s) changed; if intended: make regen UPDATE=1", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
