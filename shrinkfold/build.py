@@ -20,7 +20,7 @@ from typing import Any, Final
 
 from shrinkfold.calibration import Calibration, assign_patterns, load_calibration
 from shrinkfold.checks import Check, first_failure, layout_checks, summary
-from shrinkfold.codes import Codes, read_codes, write_codes
+from shrinkfold.codes import Codes, codes_to_json, parse_codes, read_codes, write_codes
 from shrinkfold.design import run_design_script
 from shrinkfold.errors import ShrinkfoldError, atomic_directory, atomic_write_text
 from shrinkfold.layout import Layout, layout_from_codes, write_layout
@@ -70,6 +70,11 @@ def load_source(source: Path, options: BuildOptions) -> tuple[str, Codes]:
     Raises:
         ShrinkfoldError: missing/folder SOURCE, unknown kind, bad script or codes.
     """
+    if options.patch_size_mm is not None and not 0 < options.patch_size_mm < float("inf"):
+        raise ShrinkfoldError(
+            f"--patch-size {options.patch_size_mm:g}: the patch size must be a positive "
+            f"number of mm"
+        )
     if not source.exists():
         raise ShrinkfoldError(f"{source}: no such file")
     if source.is_dir():
@@ -80,7 +85,8 @@ def load_source(source: Path, options: BuildOptions) -> tuple[str, Codes]:
         if options.patch_size_mm is not None:
             assignments.append(f"patch_size_mm={options.patch_size_mm!r}")
         design = run_design_script(source, assignments)
-        return design.name, design.codes()
+        # The same validation as a codes file, so a design cannot build what a file could not.
+        return design.name, parse_codes(codes_to_json(design.codes()), f"{source} (its codes)")
     if suffix == ".json":
         if options.assignments:
             raise ShrinkfoldError(f"--set: {source} is a codes file, it has no parameters")
@@ -171,7 +177,7 @@ def build(source: Path | str, options: BuildOptions, progress: Progress = _quiet
     name, codes = load_source(source, options)
     out = Path(options.out) if options.out else Path("build") / name
     calibration, checks = resolve_calibration(codes, options.calibration)
-    codes = assign_patterns(codes, calibration)
+    codes = assign_patterns(codes, calibration, str(source))
     profile = load_profile(options.printer)
     progress(f"layout: {len(codes.patches)} patches of {codes.patch_size_mm:g} mm")
     layout = layout_from_codes(codes)

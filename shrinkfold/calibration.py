@@ -396,7 +396,7 @@ def load_calibration(spec: str | Path | None = None) -> Calibration:
         raise ShrinkfoldError(f"{path}: cannot read: {exc.strerror}") from None
 
 
-def assign_patterns(codes: Codes, calibration: Calibration) -> Codes:
+def assign_patterns(codes: Codes, calibration: Calibration, source: str | None = None) -> Codes:
     """Fill in every missing pattern from phi; check every phi against the calibration's range.
 
     ``calibration`` must already be scaled to ``codes.patch_size_mm``. Explicit patterns are kept
@@ -408,7 +408,10 @@ def assign_patterns(codes: Codes, calibration: Calibration) -> Codes:
     """
     out: list[Patch] = []
     for patch in codes.patches:
-        calibration.check_phi(patch)
+        try:
+            calibration.check_phi(patch)
+        except ShrinkfoldError as exc:
+            raise ShrinkfoldError(f"{source}: {exc}" if source else str(exc)) from None
         if patch.pattern is None:
             patch = replace(patch, pattern=calibration.pattern_for(patch))
         out.append(patch)

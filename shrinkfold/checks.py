@@ -106,15 +106,21 @@ def check_pattern_widths(codes: Codes, calibration: Calibration) -> list[Check]:
     return bad
 
 
-def check_feature_geometry(layout: Layout) -> list[Check]:
+def check_feature_geometry(
+    layout: Layout, already_failed: frozenset[tuple[int, int]] = frozenset()
+) -> list[Check]:
     """Features at least 0.5 mm wide and gaps at least 0.5 mm, tested by offsets.
 
     An inward offset of just under 0.25 mm must keep every component (a narrower neck or sliver
-    vanishes or splits); an outward one must not merge components of one patch.
+    vanishes or splits); an outward one must not merge components of one patch. Patches in
+    ``already_failed`` (their pattern width is below the minimum) are not reported twice; at most
+    one narrow feature is reported per patch.
     """
     bad = []
     for side, regions in layout.resin.items():
         for region in regions:
+            if region.patch in already_failed:
+                continue
             for poly in region.polygons:
                 shrunk = cross_section([poly]).offset(-FEATURE_PROBE_MM, mf.JoinType.Miter, 2.0)
                 pieces = len(shrunk.decompose()) if not shrunk.is_empty() else 0
@@ -131,6 +137,7 @@ def check_feature_geometry(layout: Layout) -> list[Check]:
                             region.patch,
                         )
                     )
+                    break
             grown = _region_cs(region).offset(FEATURE_PROBE_MM, mf.JoinType.Miter, 2.0)
             if len(grown.decompose()) < len(region.polygons):
                 bad.append(
@@ -185,7 +192,7 @@ def check_neighbour_fusion(codes: Codes, layout: Layout) -> list[Check]:
                     continue
                 if _continues(patches[region.patch], patches[other], codes.patch_size_mm):
                     continue
-                touch = (grown[region.patch] ^ _region_cs(by_key[other])).area()
+                touch = (grown[region.patch] ^ grown[other]).area()
                 if touch > AREA_EPS_MM2:
                     bad.append(
                         Check(
@@ -249,10 +256,12 @@ def layout_checks(
     printer: str,
 ) -> list[Check]:
     """All design-rule checks of a resolved codes set and its layout."""
+    widths = check_pattern_widths(codes, calibration)
+    flagged = frozenset(c.patch for c in widths if c.patch is not None)
     return [
         *check_resin_inside(layout),
-        *check_pattern_widths(codes, calibration),
-        *check_feature_geometry(layout),
+        *widths,
+        *check_feature_geometry(layout, flagged),
         *check_neighbour_fusion(codes, layout),
         *check_no_pattern_warnings(codes, calibration),
         check_printer_field(layout, field_mm, printer),

@@ -28,16 +28,6 @@ def _common() -> _Parser:
     return common
 
 
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not value > 0 or value != value or value == float("inf"):
-        raise argparse.ArgumentTypeError(f"{text} must be a positive number of mm")
-    return value
-
-
 def make_parser() -> argparse.ArgumentParser:
     common = _common()
     parser = _Parser(
@@ -66,10 +56,8 @@ def make_parser() -> argparse.ArgumentParser:
         metavar="NAME=VALUE",
         help="override a build() parameter of a design script (repeatable)",
     )
-    b.add_argument("--patch-size", type=_positive_float, metavar="MM", help="patch edge L, mm")
-    b.add_argument(
-        "--element-mm", type=_positive_float, metavar="MM", help="simulation element edge"
-    )
+    b.add_argument("--patch-size", type=float, metavar="MM", help="patch edge L, mm")
+    b.add_argument("--element-mm", type=float, metavar="MM", help="simulation element edge")
     b.add_argument("--calibration", metavar="FILE", help="calibration name or TOML file")
     b.add_argument("--printer", metavar="NAME|FILE", help="printer profile (default mipsl_1080p)")
     b.add_argument("--skip", default="", metavar="STAGES", help="comma list of sim,masks,report")
@@ -88,7 +76,7 @@ def make_parser() -> argparse.ArgumentParser:
     )
     c.add_argument("surface", type=Path, metavar="SURFACE")
     c.add_argument("-o", "--out", type=Path, required=True, metavar="CODES.json")
-    c.add_argument("--patch-size", type=_positive_float, metavar="MM")
+    c.add_argument("--patch-size", type=float, metavar="MM")
     c.add_argument("--calibration", metavar="FILE")
     c.add_argument("--units", choices=UNITS, default="mm")
     c.set_defaults(run=_cmd_codes)
@@ -152,7 +140,7 @@ def _cmd_codes(args: argparse.Namespace) -> int:
     options = BuildOptions(patch_size_mm=args.patch_size, units=args.units)
     _, codes = load_source(args.surface, options)
     calibration, _ = resolve_calibration(codes, args.calibration)
-    write_codes(assign_patterns(codes, calibration), args.out)
+    write_codes(assign_patterns(codes, calibration, str(args.surface)), args.out)
     print(args.out)
     return 0
 

@@ -569,7 +569,7 @@ def codes_to_json(codes: Codes) -> dict[str, Any]:
             "col": p.col,
             "center_mm": [_num(p.center_mm[0]), _num(p.center_mm[1])],
             "type": p.type,
-            "axis_deg": _num(p.axis_deg),
+            "axis_deg": _num(p.axis_deg) % (90.0 if p.type == "dual_axis" else 180.0),
             "phi": _num(p.phi),
             "orientation": p.orientation,
             "clipped": p.clipped,

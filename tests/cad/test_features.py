@@ -1,0 +1,139 @@
+"""build123d features and the sheet: volumes equal layout areas x thickness, named STEP bodies."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import build123d as bd
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from shrinkfold.cad import Cross, FilmSheet, ParallelBars, build_sheet, export_sheet
+from shrinkfold.cad.manifold_check import manifold_checks, merged_mesh, to_manifold
+
+from shrinkfold.calibration import assign_patterns, load_calibration
+from shrinkfold.codes import Codes, Patch, Pattern
+from shrinkfold.layout import layout_from_codes, patch_pattern
+
+CAL = load_calibration()
+
+
+def test_parallel_bars_feature_is_the_layout_pattern() -> None:
+    bars = ParallelBars(patch_size=10.0, bar_width=1.2, axis_deg=30.0, thickness=0.1)
+    patch = Patch(
+        0, 0, (0, 0), "one_axis", 30.0, 0.24, "up", pattern=Pattern("bars", "bottom", 1.2)
+    )
+    assert bars.volume == pytest.approx(patch_pattern(patch, 10.0).area() * 0.1, rel=1e-9)
+    assert len(bars.solids()) == 3
+    bb = bars.bounding_box()
+    assert pytest.approx(0.0) == bb.min.Z and pytest.approx(0.1) == bb.max.Z
+
+
+def test_cross_feature_and_align() -> None:
+    cross = Cross(patch_size=10.0, bar_width=2.0, thickness=0.2)
+    assert cross.volume == pytest.approx((2 * 9 * 2 - 4) * 0.2)
+    lifted = Cross(10.0, 2.0, align=(bd.Align.CENTER, bd.Align.CENTER, bd.Align.MIN))
+    assert pytest.approx(0.0) == lifted.bounding_box().min.Z
+
+
+def test_film_sheet_feature() -> None:
+    codes = Codes(10.0, (Patch(0, 0, (5, 5), "flat"), Patch(0, 1, (15, 5), "flat")))
+    layout = layout_from_codes(codes)
+    film = FilmSheet(layout.pieces, thickness=0.3)
+    assert film.volume == pytest.approx(60.0)
+
+
+@st.composite
+def code_grids(draw: st.DrawFn) -> Codes:
+    rows, cols = draw(st.integers(1, 3)), draw(st.integers(1, 3))
+    patches = []
+    for r in range(rows):
+        for c in range(cols):
+            ptype = draw(st.sampled_from(["flat", "one_axis", "dual_axis"]))
+            center = (10.0 * c + 5, 10.0 * r + 5)
+            if ptype == "flat":
+                patches.append(Patch(r, c, center, "flat"))
+                continue
+            lo = 0.226 if ptype == "one_axis" else 0.08
+            hi = 0.313 if ptype == "one_axis" else 0.192
+            axis = draw(st.floats(0, 180 if ptype == "one_axis" else 90, exclude_max=True))
+            patches.append(
+                Patch(
+                    r,
+                    c,
+                    center,
+                    ptype,
+                    axis,
+                    draw(st.floats(lo, hi)),
+                    draw(st.sampled_from(["up", "down"])),
+                )  # type: ignore[arg-type]
+            )
+    return assign_patterns(Codes(10.0, tuple(patches)), CAL)
+
+
+@settings(max_examples=15)
+@given(code_grids())
+def test_resin_volume_is_pattern_area_times_thickness(codes: Codes) -> None:
+    layout = layout_from_codes(codes)
+    bodies = build_sheet(layout)
+    for side, body in (("top", bodies.resin_top), ("bottom", bodies.resin_bottom)):
+        expected = (
+            sum(
+                patch_pattern(p, 10.0).area()
+                for p in codes.patches
+                if p.pattern is not None and p.pattern.side == side
+            )
+            * 0.1
+        )
+        if body is None:
+            assert expected == 0.0
+            continue
+        V, F = merged_mesh(body)
+        manifold = to_manifold(V, F)
+        assert manifold.volume() == pytest.approx(expected, rel=1e-6)
+    checks, _ = manifold_checks(bodies, layout)
+    assert all(c.ok for c in checks), [c.detail for c in checks if not c.ok]
+
+
+def test_step_has_three_named_bodies(tmp_path: Path) -> None:
+    codes = assign_patterns(
+        Codes(
+            10.0,
+            (
+                Patch(0, 0, (5, 5), "one_axis", 0.0, 0.24, "up"),
+                Patch(0, 1, (15, 5), "dual_axis", 0.0, 0.15, "down"),
+            ),
+        ),
+        CAL,
+    )
+    layout = layout_from_codes(codes)
+    written = export_sheet(build_sheet(layout), tmp_path)
+    assert {p.name for p in written} == {
+        "flat.step",
+        "film.stl",
+        "resin_top.stl",
+        "resin_bottom.stl",
+    }
+    step = bd.import_step(tmp_path / "flat.step")
+    labels = {child.label: child.volume for child in step.children}
+    assert labels == {
+        "film": pytest.approx(200 * 0.3),
+        "resin_top": pytest.approx(layout.resin_area("top") * 0.1),
+        "resin_bottom": pytest.approx(layout.resin_area("bottom") * 0.1),
+    }
+
+
+def test_side_without_resin_has_no_body(tmp_path: Path) -> None:
+    codes = assign_patterns(Codes(10.0, (Patch(0, 0, (5, 5), "one_axis", 0.0, 0.24, "up"),)), CAL)
+    bodies = build_sheet(layout_from_codes(codes))
+    assert bodies.resin_top is None
+    written = export_sheet(bodies, tmp_path)
+    assert not (tmp_path / "resin_top.stl").exists() and len(written) == 3
+
+
+def test_a_broken_mesh_is_not_a_manifold() -> None:
+    cube = bd.Box(1, 1, 1)
+    V, F = merged_mesh(cube)
+    assert to_manifold(V, F).volume() == pytest.approx(1.0)
+    broken = to_manifold(V, F[:-1])  # one triangle missing: open
+    assert broken.is_empty()

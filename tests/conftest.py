@@ -1,0 +1,91 @@
+"""Shared fixtures: the repository root, a CLI runner, tiny codes documents."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import pytest
+from hypothesis import HealthCheck, settings
+
+ROOT = Path(__file__).resolve().parents[1]
+
+# Solver and CAD properties are slow on 2 busy cores: no deadlines in CI (FACTS).
+settings.register_profile(
+    "ci", deadline=None, suppress_health_check=[HealthCheck.too_slow], max_examples=40
+)
+settings.register_profile("dev", deadline=None, max_examples=25)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "dev"))
+
+
+@dataclass
+class Run:
+    returncode: int
+    stdout: str
+    stderr: str
+
+
+@pytest.fixture
+def root() -> Path:
+    return ROOT
+
+
+@pytest.fixture
+def cli(tmp_path: Path) -> Callable[..., Run]:
+    """Run ``python -m shrinkfold ARGS`` in ``tmp_path`` (a real process: exit codes, stderr)."""
+
+    def run(*args: str | Path, cwd: Path | None = None) -> Run:
+        proc = subprocess.run(
+            [sys.executable, "-m", "shrinkfold", *map(str, args)],
+            cwd=cwd or tmp_path,
+            capture_output=True,
+            text=True,
+            timeout=600,
+        )
+        return Run(proc.returncode, proc.stdout, proc.stderr)
+
+    return run
+
+
+def codes_doc(**overrides: Any) -> dict[str, Any]:
+    """A valid two-patch codes document; ``overrides`` replace top-level fields."""
+    doc: dict[str, Any] = {
+        "version": 1,
+        "units": "mm",
+        "patch_size_mm": 10.0,
+        "film": {"thickness_mm": 0.3, "resin_thickness_mm": 0.1},
+        "calibration": "default",
+        "patches": [
+            {
+                "row": 0,
+                "col": 0,
+                "center_mm": [5.0, 5.0],
+                "type": "one_axis",
+                "axis_deg": 90.0,
+                "phi": 0.24,
+                "orientation": "up",
+            },
+            {
+                "row": 0,
+                "col": 1,
+                "center_mm": [15.0, 5.0],
+                "type": "dual_axis",
+                "axis_deg": 0.0,
+                "phi": 0.15,
+                "orientation": "down",
+            },
+        ],
+    }
+    doc.update(overrides)
+    return doc
+
+
+def write_json(path: Path, doc: Any) -> Path:
+    path.write_text(json.dumps(doc))
+    return path

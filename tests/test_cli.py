@@ -1,0 +1,241 @@
+"""The command line: bad input gets one line and exit 1, outputs are atomic, --help is light."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from tests.conftest import ROOT, codes_doc, write_json
+
+COUPONS = ROOT / "designs" / "coupons.py"
+
+
+def assert_one_line_error(run, *needles: str) -> None:  # type: ignore[no-untyped-def]
+    assert run.returncode == 1, (run.returncode, run.stderr)
+    lines = run.stderr.strip().splitlines()
+    errors = [line for line in lines if line.startswith("shrinkfold: error: ")]
+    assert len(errors) == 1, run.stderr
+    assert "Traceback" not in run.stderr
+    for needle in needles:
+        assert needle in errors[0], errors[0]
+
+
+def test_help_does_not_import_the_cad_stack() -> None:
+    code = (
+        "import sys, contextlib, io\n"
+        "from shrinkfold.cli import make_parser\n"
+        "with contextlib.redirect_stdout(io.StringIO()), contextlib.suppress(SystemExit):\n"
+        "    make_parser().parse_args(['--help'])\n"
+        "heavy = ('OCP', 'build123d', 'cadquery', 'manifold3d', 'numpy')\n"
+        "heavy = [m for m in heavy if m in sys.modules]\n"
+        "print(heavy)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
+
+
+def test_build_codes_file_writes_the_contract_folder(cli, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    src = write_json(tmp_path / "some_codes.json", codes_doc())
+    run = cli("build", src)
+    assert run.returncode == 0, run.stderr
+    out = tmp_path / "build" / "some_codes"
+    assert run.stdout.strip() == str(Path("build") / "some_codes")
+    names = {p.name for p in out.iterdir()}
+    assert {
+        "codes.json",
+        "layout.json",
+        "flat.step",
+        "film.stl",
+        "resin_top.stl",
+        "resin_bottom.stl",
+        "check.json",
+        "codes.svg",
+        "codes.png",
+        "calibration.toml",
+        "provenance.json",
+    } <= names
+    codes = json.loads((out / "codes.json").read_text())
+    assert codes["patches"][0]["pattern"]["kind"] == "bars"
+    assert codes["calibration"]["sha256"]
+    assert json.loads((out / "check.json").read_text())["ok"] is True
+    assert not [p for p in tmp_path.joinpath("build").iterdir() if p.name.startswith(".")]
+
+
+BAD_CODES = {
+    "malformed": ('{"version": 1,,}', "line 1 column 15: malformed JSON"),
+    "version": (codes_doc(version=3), "codes version 3 is not supported"),
+    "type": (
+        codes_doc(patches=[{**codes_doc()["patches"][0], "type": "saddle"}]),
+        "patch (0, 0): field 'type' is \"saddle\"",
+    ),
+    "axis": (
+        codes_doc(patches=[{**codes_doc()["patches"][0], "axis_deg": 200}]),
+        "patch (0, 0): field 'axis_deg' 200 is outside [0, 180)",
+    ),
+    "nan": (
+        '{"version": 1, "patch_size_mm": 10, "patches": [{"row": 0, "col": 0, '
+        '"center_mm": [5, 5], "type": "one_axis", "phi": NaN, "orientation": "up"}]}',
+        "patch (0, 0): field 'phi' is nan",
+    ),
+    "negative": (
+        codes_doc(patches=[{**codes_doc()["patches"][0], "phi": -0.2}]),
+        "field 'phi' must be >= 0",
+    ),
+    "beyond": (
+        codes_doc(patches=[{**codes_doc()["patches"][0], "phi": 0.4}]),
+        "patch (0, 0): phi 0.400 is beyond the one_axis calibration range",
+    ),
+    "duplicate": (
+        codes_doc(patches=[codes_doc()["patches"][0], codes_doc()["patches"][0]]),
+        "patch (0, 0): duplicate (row, col)",
+    ),
+    "patch_size": (codes_doc(patch_size_mm=0), "field 'patch_size_mm' must be > 0"),
+    "thin_bar": (
+        codes_doc(
+            patches=[
+                {
+                    **codes_doc()["patches"][0],
+                    "pattern": {"kind": "bars", "side": "bottom", "bar_width_mm": 0.3},
+                }
+            ]
+        ),
+        "check min_feature failed at patch (0, 0): bars width 0.300 mm",
+    ),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_CODES))
+def test_bad_codes_files(cli, tmp_path: Path, case: str) -> None:  # type: ignore[no-untyped-def]
+    content, needle = BAD_CODES[case]
+    src = tmp_path / f"{case}.json"
+    src.write_text(content if isinstance(content, str) else json.dumps(content))
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "previous.txt").write_text("the last good build")
+    run = cli("build", src, "-o", out)
+    assert_one_line_error(run, str(src) if case != "thin_bar" else "check", needle)
+    assert [p.name for p in out.iterdir()] == ["previous.txt"]  # untouched
+    assert sorted(p.name for p in tmp_path.iterdir() if p.name.startswith(".")) == []
+
+
+def test_allow_failed_checks_writes_and_reports(cli, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    doc = codes_doc(patches=[{**codes_doc()["patches"][0], "phi": 0.15}])  # 0.268 mm bars
+    src = write_json(tmp_path / "thin.json", doc)
+    assert_one_line_error(cli("build", src), "min_feature", "0.226-0.313")
+    run = cli("build", src, "--allow-failed-checks")
+    assert run.returncode == 0
+    check = json.loads((tmp_path / "build" / "thin" / "check.json").read_text())
+    assert check["ok"] is False
+    assert [c["patch"] for c in check["checks"] if c["name"] == "min_feature" and not c["ok"]] == [
+        [0, 0]
+    ]
+
+
+def test_patch_size_option_must_be_positive(cli) -> None:  # type: ignore[no-untyped-def]
+    assert_one_line_error(cli("build", COUPONS, "--patch-size", "-2"), "--patch-size -2")
+    assert_one_line_error(cli("build", COUPONS, "--set", "patch_size_mm=0"), "patch size 0 mm")
+
+
+def test_bad_calibration_files(cli, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    text = (ROOT / "shrinkfold" / "data" / "calibration" / "default.toml").read_text()
+    flat = tmp_path / "flat.toml"
+    flat.write_text(text.replace("bar_width_mm = 2.0", "bar_width_mm = 1.2", 1))
+    assert_one_line_error(
+        cli("build", COUPONS, "--calibration", flat),
+        "one_axis row 5 ('v'): bar_width_mm 1.2 is not above",
+    )
+    lacking = tmp_path / "lacking.toml"
+    lacking.write_text(text.replace("width_mm = 8.68\n", "", 1))
+    assert_one_line_error(
+        cli("build", COUPONS, "--calibration", lacking),
+        "one_axis row 3: column 'width_mm' is missing",
+    )
+
+
+def test_design_script_errors_name_file_and_line(cli, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    syntax = tmp_path / "syntax.py"
+    syntax.write_text("def build(:\n    pass\n")
+    assert_one_line_error(cli("build", syntax), f"{syntax} line 1: SyntaxError")
+    raises = tmp_path / "raises.py"
+    raises.write_text(
+        "from shrinkfold import Design\n\n\ndef build(n: int = 1) -> Design:\n    return 1 / 0\n"
+    )
+    assert_one_line_error(
+        cli("build", raises), f"{raises} line 5: ZeroDivisionError: division by zero"
+    )
+    wrong = tmp_path / "wrong.py"
+    wrong.write_text("def build(n: int = 1):\n    return 42\n")
+    assert_one_line_error(cli("build", wrong), "build() returned int, not a shrinkfold.Design")
+    nobuild = tmp_path / "nobuild.py"
+    nobuild.write_text("x = 1\n")
+    assert_one_line_error(cli("build", nobuild), "defines no build(**params)")
+
+
+def test_set_is_checked_against_the_signature(cli) -> None:  # type: ignore[no-untyped-def]
+    assert_one_line_error(
+        cli("build", COUPONS, "--set", "colour=red"), "no parameter 'colour'", "per_row: int = 4"
+    )
+    assert_one_line_error(
+        cli("build", COUPONS, "--set", "per_row=many"), "--set per_row=many: must be int"
+    )
+    assert_one_line_error(
+        cli("build", COUPONS, "--set", "samples=some"), "must be one of all, one_axis, dual_axis"
+    )
+    assert_one_line_error(cli("build", COUPONS, "--set", "per_row"), "expected NAME=VALUE")
+
+
+def test_set_changes_the_design(cli, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    run = cli(
+        "build",
+        COUPONS,
+        "-o",
+        tmp_path / "one",
+        "--set",
+        "samples=one_axis",
+        "--set",
+        "per_row=6",
+        "--printer",
+        "mipsl_4k",
+        "--quiet",
+    )
+    assert run.returncode == 0, run.stderr
+    assert run.stderr == ""
+    codes = json.loads((tmp_path / "one" / "codes.json").read_text())
+    assert {p["type"] for p in codes["patches"]} == {"one_axis"}
+    assert max(p["col"] for p in codes["patches"]) == 10
+
+
+def test_missing_or_folder_source(cli, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    assert_one_line_error(cli("build", tmp_path / "nope.py"), "nope.py: no such file")
+    assert_one_line_error(cli("build", tmp_path), "is a folder")
+    surface = tmp_path / "bowl.stl"
+    surface.write_text("solid x\nendsolid x\n")
+    assert_one_line_error(cli("build", surface), "need the surface mapper")
+
+
+def test_usage_errors_exit_2(cli) -> None:  # type: ignore[no-untyped-def]
+    run = cli("build")
+    assert run.returncode == 2 and "usage" in run.stderr
+    assert cli("frobnicate").returncode == 2
+
+
+def test_new_writes_a_design_that_builds(cli, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    run = cli("new", "my_sheet")
+    assert run.returncode == 0 and (tmp_path / "my_sheet.py").exists()
+    assert "my_sheet" in (tmp_path / "my_sheet.py").read_text()
+    assert_one_line_error(cli("new", "my_sheet"), "already exists")
+    assert_one_line_error(cli("new", "x", "--template", "nope"), "no such template")
+    build = cli("build", "my_sheet.py", "--quiet", "--set", "rows=1")
+    assert build.returncode == 0, build.stderr
+    assert (tmp_path / "build" / "my_sheet" / "flat.step").exists()
+
+
+def test_codes_command_writes_resolved_codes(cli, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    run = cli("codes", COUPONS, "-o", tmp_path / "c.json")
+    assert run.returncode == 0, run.stderr
+    doc = json.loads((tmp_path / "c.json").read_text())
+    assert len(doc["patches"]) == 12 and all("pattern" in p for p in doc["patches"])
