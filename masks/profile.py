@@ -32,9 +32,13 @@ class PrinterProfile:
         exposure_s, first_exposure_s: exposure per layer and for the layer touching the film (s).
         fade_layers: layers over which exposure fades from first to normal.
         baud: serial rate of the motion board.
-        layer_gcode: G-code lines per layer, ``{z_mm}`` / ``{lift_mm}`` substituted.
+        layer_gcode: the motion cycle before each layer's exposure (lift, peel, lower), G-code
+            lines with the placeholders of :data:`PLACEHOLDERS` substituted; one line must use
+            ``{z_mm}`` (the cover must come back down to the layer).
         start_gcode, end_gcode: lines sent once before / after the job.
-        lift_mm: how far the cover lifts between layers (mm).
+        lift_mm: how far the cover lifts above the layer between layers (mm).
+        peel_s: dwell at the lifted height while the cover peels off the cured layer (s).
+        settle_s: dwell after lowering, before the exposure, while the resin settles (s).
     """
 
     name: str
@@ -54,6 +58,8 @@ class PrinterProfile:
     end_gcode: tuple[str, ...]
     lift_mm: float
     source: str
+    peel_s: float = 0.0
+    settle_s: float = 0.0
 
     @property
     def pitch_mm(self) -> float:
@@ -63,6 +69,59 @@ class PrinterProfile:
     def field_mm(self) -> tuple[float, float]:
         """The projected field (width x, height y) in mm."""
         return (self.display_pixels_x * self.pitch_mm, self.display_pixels_y * self.pitch_mm)
+
+    def exposure_for(self, layer: int) -> float:
+        """Exposure of a layer (s): first layer ``first_exposure_s``, then a linear fade over
+        ``fade_layers`` layers down (or up) to ``exposure_s`` (PrusaSlicer's ``numFade``)."""
+        if layer <= 0:
+            return self.first_exposure_s
+        if layer <= self.fade_layers:
+            frac = layer / (self.fade_layers + 1)
+            return self.first_exposure_s + (self.exposure_s - self.first_exposure_s) * frac
+        return self.exposure_s
+
+    def layer_count(self, thickness_mm: float, what: str = "the resin") -> int:
+        """How many layers make ``thickness_mm``; no rounding: the layer height must divide it.
+
+        Raises:
+            ShrinkfoldError: the layer height does not divide the thickness (within 1e-6 of a
+                layer), naming the nearest heights that do.
+        """
+        h = self.layer_height_mm
+        n = thickness_mm / h
+        count = round(n)
+        if count < 1 or abs(n - count) > 1e-6:
+            lo, hi = max(math.floor(n), 1), max(math.ceil(n), 1)
+            options = sorted({thickness_mm / lo, thickness_mm / hi})
+            raise ShrinkfoldError(
+                f"{self.source}: layer_height_mm {h:g} does not divide {what} thickness "
+                f"{thickness_mm:g} mm ({n:.3f} layers; shrinkfold does not round the resin "
+                f"thickness): use a layer height of "
+                + " or ".join(f"{x:.4g}" for x in options)
+                + " mm"
+            )
+        return count
+
+    def motion_cycle(self, layer: int) -> list[str]:
+        """The G-code of one layer's motion cycle (lift, peel, lower, settle), placeholders
+        substituted; the layer's top is ``(layer + 1) * layer_height_mm`` above the film."""
+        z = (layer + 1) * self.layer_height_mm
+        return [line.format(**placeholder_values(self, z)) for line in self.layer_gcode]
+
+
+#: Placeholders a ``layer_gcode`` line may use.
+PLACEHOLDERS: Final = ("z_mm", "lift_mm", "lift_z_mm", "peel_ms", "settle_ms")
+
+
+def placeholder_values(profile: PrinterProfile, z_mm: float) -> dict[str, str]:
+    """The placeholder values for a layer whose top is ``z_mm`` above the film (G-code text)."""
+    return {
+        "z_mm": f"{z_mm:.4f}",
+        "lift_mm": f"{profile.lift_mm:.4f}",
+        "lift_z_mm": f"{z_mm + profile.lift_mm:.4f}",
+        "peel_ms": f"{round(profile.peel_s * 1000)}",
+        "settle_ms": f"{round(profile.settle_s * 1000)}",
+    }
 
 
 def _get(doc: Mapping[str, Any], key: str, kind: type | tuple[type, ...], source: str) -> Any:
@@ -106,15 +165,36 @@ def parse_profile(text: str, source: str) -> PrinterProfile:
     fade = _get(doc, "fade_layers", int, source) if "fade_layers" in doc else 0
     if fade < 0:
         raise ShrinkfoldError(f"{source}: 'fade_layers' must be >= 0")
+
+    def non_negative(key: str) -> float:
+        value = _get(doc, key, num, source) if key in doc else 0.0
+        if not math.isfinite(value) or value < 0:
+            raise ShrinkfoldError(f"{source}: '{key}' must be >= 0, got {value}")
+        return float(value)
+
     layer_gcode = lines("layer_gcode")
+    dummy = dict.fromkeys(PLACEHOLDERS, "0")
     for line in layer_gcode:
         try:
-            line.format(z_mm=0.0, lift_mm=0.0)
+            line.format(**dummy)
         except (KeyError, IndexError, ValueError) as exc:
+            allowed = ", ".join("{" + p + "}" for p in PLACEHOLDERS)
             raise ShrinkfoldError(
                 f"{source}: layer_gcode line {line!r}: unknown placeholder {exc} "
-                f"(allowed: {{z_mm}}, {{lift_mm}})"
+                f"(allowed: {allowed})"
             ) from None
+    if layer_gcode and not any("{z_mm}" in line for line in layer_gcode):
+        raise ShrinkfoldError(
+            f"{source}: layer_gcode never moves to {{z_mm}}: the motion cycle (lift, peel, "
+            f"lower) must bring the cover back down to the layer"
+        )
+    for key in ("layer_gcode", "start_gcode", "end_gcode"):
+        for line in doc.get(key, []):
+            if any(c in line for c in "\n\r*;") or not line.strip():
+                raise ShrinkfoldError(
+                    f"{source}: {key} line {line!r}: one G-code command per line, without "
+                    f"'*', ';' or line breaks"
+                )
     return PrinterProfile(
         name=str(doc.get("name", Path(source).stem)),
         description=str(doc.get("description", "")),
@@ -131,8 +211,10 @@ def parse_profile(text: str, source: str) -> PrinterProfile:
         layer_gcode=layer_gcode,
         start_gcode=lines("start_gcode"),
         end_gcode=lines("end_gcode"),
-        lift_mm=float(doc.get("lift_mm", 0.0)),
+        lift_mm=non_negative("lift_mm"),
         source=source,
+        peel_s=non_negative("peel_s"),
+        settle_s=non_negative("settle_s"),
     )
 
 

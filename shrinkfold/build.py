@@ -41,6 +41,7 @@ class BuildOptions:
     skip: frozenset[str] = frozenset()
     allow_failed_checks: bool = False
     units: str = "mm"
+    element_mm: float | None = None
     argv: Sequence[str] = field(default_factory=lambda: list(sys.argv))
 
 
@@ -75,6 +76,9 @@ def load_source(source: Path, options: BuildOptions) -> tuple[str, Codes]:
             f"--patch-size {options.patch_size_mm:g}: the patch size must be a positive "
             f"number of mm"
         )
+    from shrinkfold.surface.state import begin
+
+    begin(options.calibration, options.units)  # forget an earlier source's surface mapping
     if not source.exists():
         raise ShrinkfoldError(f"{source}: no such file")
     if source.is_dir():
@@ -98,11 +102,12 @@ def load_source(source: Path, options: BuildOptions) -> tuple[str, Codes]:
             )
         return source.stem, codes
     if suffix in SURFACE_SUFFIXES:
-        raise ShrinkfoldError(
-            f"{source}: target surfaces ({', '.join(SURFACE_SUFFIXES)}) need the surface mapper, "
-            f"which this version of shrinkfold does not have yet; give a design script (.py) or "
-            f"a codes file (.json)"
-        )
+        if options.assignments:
+            raise ShrinkfoldError(f"--set: {source} is a surface file, it has no parameters")
+        from shrinkfold.surface.mapper import map_file
+
+        mapped = map_file(source, patch_size_mm=options.patch_size_mm, units=options.units)
+        return mapped.name, mapped.codes
     raise ShrinkfoldError(
         f"{source}: unknown SOURCE kind {suffix or '(no suffix)'!r}; expected a design script "
         f"(.py), a codes file (.json) or a surface ({', '.join(SURFACE_SUFFIXES)})"
@@ -127,6 +132,42 @@ def resolve_calibration(codes: Codes, spec: str | None) -> tuple[Calibration, li
             )
         )
     return scaled, checks
+
+
+def _simulate(
+    folder: Path,
+    codes: Codes,
+    layout: Layout,
+    calibration: Calibration,
+    options: BuildOptions,
+    progress: Progress,
+    name: str,
+) -> list[Check]:
+    """The fold simulation stage; a solve that does not converge is a warning, never hidden."""
+    from shrinkfold.sim.stage import SimSettings, run_simulation_stage
+
+    element = options.element_mm
+    if element is None:  # the default edge, refined (never coarsened) to resolve the finest bar
+        from shrinkfold.sim.mesh import narrowest_feature
+
+        narrow = narrowest_feature(layout)
+        element = SimSettings.element_mm
+        if narrow is not None and narrow[0] + 2e-3 < element:
+            element = max(0.05, int(narrow[0] * 100) / 100)
+            progress(f"simulation: {element:g} mm elements to resolve a {narrow[0]:.3f} mm bar")
+    settings = SimSettings(element_mm=element)
+    metrics = run_simulation_stage(folder, codes, layout, calibration, settings, progress, name)
+    if metrics["converged"]:
+        return [Check("simulation", True, f"converged in {metrics['iterations']} iterations")]
+    return [
+        Check(
+            "simulation",
+            False,
+            f"the fold did not converge within {settings.max_iterations} iterations per "
+            f"heating step; metrics.json says converged: false",
+            severity="warning",
+        )
+    ]
 
 
 def provenance(source: Path, options: BuildOptions, calibration: Calibration) -> dict[str, Any]:
@@ -181,7 +222,13 @@ def build(source: Path | str, options: BuildOptions, progress: Progress = _quiet
     profile = load_profile(options.printer)
     progress(f"layout: {len(codes.patches)} patches of {codes.patch_size_mm:g} mm")
     layout = layout_from_codes(codes)
+    from shrinkfold.masks.registration import with_registration
+
+    layout = with_registration(layout)  # holes in the film to align it on the printer
     checks += layout_checks(codes, layout, calibration, profile.field_mm, profile.name)
+    from shrinkfold.surface.outputs import surface_checks
+
+    checks += surface_checks()  # flattening figures, saddle warnings (surface targets only)
 
     progress("CAD: film and resin bodies (build123d)")
     from shrinkfold.cad.manifold_check import manifold_checks
@@ -199,6 +246,15 @@ def build(source: Path | str, options: BuildOptions, progress: Progress = _quiet
         write_codes(codes, tmp / "codes.json")
         write_layout(layout, tmp / "layout.json")
         export_sheet(bodies, tmp, name)
+        if "masks" not in options.skip:
+            from shrinkfold.masks.stage import write_masks
+
+            checks += write_masks(tmp, layout, profile, progress, bodies=bodies, design=name)
+        from shrinkfold.surface.outputs import write_surface_outputs
+
+        write_surface_outputs(tmp)  # target.ply, distortion.png (surface targets only)
+        if "sim" not in options.skip:
+            checks += _simulate(tmp, codes, layout, calibration, options, progress, name)
         atomic_write_text(tmp / "check.json", json.dumps(summary(checks), indent=1) + "\n")
         atomic_write_text(tmp / "calibration.toml", calibration.text)
         from shrinkfold.report.codes_map import write_codes_map

@@ -26,10 +26,10 @@ import functools
 import hashlib
 import math
 import tomllib
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, replace
+from collections.abc import Mapping
+from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Final, Literal, cast
+from typing import Any, Final, Literal
 
 import numpy as np
 
@@ -110,6 +110,7 @@ class Calibration:
         film_thickness_mm, resin_thickness_mm: the stack it was measured with.
         shrink_ratio: the film's in-plane shrink R at the folding temperature.
         curves: ``one_axis`` and ``dual_axis`` :class:`Curve`.
+        sim: the simulator's fitted material parameters (``[sim]`` table; empty = defaults).
     """
 
     name: str
@@ -123,6 +124,7 @@ class Calibration:
     temperature_c: float
     shrink_ratio: float
     curves: Mapping[str, Curve]
+    sim: Mapping[str, float] = field(default_factory=dict)
 
     @property
     def ref(self) -> CalibrationRef:
@@ -348,6 +350,12 @@ def parse_calibration(text: str, source: str) -> Calibration:
         ratio = _shrink_ratio_from_uncoated(curves, film_t, patch_mm)
     elif not (isinstance(ratio, int | float) and 0 < ratio <= 1):
         raise ShrinkfoldError(f"{source}: header: 'shrink_ratio' must be in (0, 1]")
+    sim = doc.get("sim", {})
+    if not isinstance(sim, dict) or not all(
+        isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+        for v in sim.values()
+    ):
+        raise ShrinkfoldError(f"{source}: [sim]: every parameter must be a finite number")
     return Calibration(
         name=str(doc.get("name", Path(source).stem)),
         source=str(doc.get("source", source)),
@@ -360,6 +368,7 @@ def parse_calibration(text: str, source: str) -> Calibration:
         temperature_c=float(doc.get("temperature_c", math.nan)),
         shrink_ratio=float(ratio),
         curves=curves,
+        sim={k: float(v) for k, v in sim.items()},
     )
 
 
@@ -421,7 +430,3 @@ def assign_patterns(codes: Codes, calibration: Calibration, source: str | None =
 def default_arm_length(patch_size_mm: float) -> float:
     """CONTRACT: a cross arm is L - 1 mm unless given."""
     return patch_size_mm - CROSS_CLEARANCE_MM
-
-
-def curve_types() -> Sequence[str]:
-    return cast(Sequence[str], CURVE_TYPES)

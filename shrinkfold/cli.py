@@ -90,6 +90,34 @@ def make_parser() -> argparse.ArgumentParser:
     n.add_argument("name", metavar="NAME")
     n.add_argument("--template", default="grid", help="template name (templates/designs/*.py)")
     n.set_defaults(run=_cmd_new)
+
+    sim = sub.add_parser(
+        "simulate",
+        parents=[common],
+        help="simulate the fold of a build folder",
+        description="Simulate OUT's layout: folded.ply, folded_mid.ply, fold.gif, metrics.json.",
+    )
+    sim.add_argument("out", type=Path, metavar="OUT")
+    sim.add_argument("--element-mm", type=float, metavar="MM", help="hex element edge (0.5)")
+    sim.set_defaults(run=_cmd_simulate)
+
+    cal = sub.add_parser(
+        "calibrate",
+        parents=[common],
+        help="fit the simulator to coupon measurements",
+        description="Fit the fold simulator on the one-axis coupon rows of MEASUREMENTS.csv "
+        "(default: the shipped Table 2), predict the dual-axis rows, write CALIBRATION.toml.",
+    )
+    cal.add_argument("measurements", type=Path, nargs="?", metavar="MEASUREMENTS.csv")
+    cal.add_argument("-o", "--out", type=Path, required=True, metavar="CALIBRATION.toml")
+    cal.add_argument("--synthesize", action="store_true", help="pattern families (not yet)")
+    cal.add_argument("--element-mm", type=float, default=0.5, metavar="MM")
+    cal.add_argument("--max-evals", type=int, default=60, help="fit evaluations")
+    cal.set_defaults(run=_cmd_calibrate)
+
+    from shrinkfold.masks.commands import register as register_masks
+
+    register_masks(sub, common)
     return parser
 
 
@@ -119,6 +147,7 @@ def _cmd_build(args: argparse.Namespace) -> int:
         skip=frozenset(s.strip() for s in args.skip.split(",") if s.strip()),
         allow_failed_checks=args.allow_failed_checks,
         units=args.units,
+        element_mm=args.element_mm,
     )
     result = build(args.source, options, _progress(args.quiet))
     failed = [c for c in result.checks if c.failed]
@@ -137,11 +166,39 @@ def _cmd_codes(args: argparse.Namespace) -> int:
     from shrinkfold.calibration import assign_patterns
     from shrinkfold.codes import write_codes
 
-    options = BuildOptions(patch_size_mm=args.patch_size, units=args.units)
+    options = BuildOptions(
+        patch_size_mm=args.patch_size, units=args.units, calibration=args.calibration
+    )
     _, codes = load_source(args.surface, options)
     calibration, _ = resolve_calibration(codes, args.calibration)
     write_codes(assign_patterns(codes, calibration, str(args.surface)), args.out)
     print(args.out)
+    return 0
+
+
+def _cmd_simulate(args: argparse.Namespace) -> int:
+    from shrinkfold.sim.rerun import simulate_folder
+
+    metrics = simulate_folder(args.out, args.element_mm, _progress(args.quiet))
+    print(args.out / "metrics.json")
+    if not metrics["converged"] and not args.quiet:
+        print("shrinkfold: warning: the fold did not converge (metrics.json)", file=sys.stderr)
+    return 0
+
+
+def _cmd_calibrate(args: argparse.Namespace) -> int:
+    from shrinkfold.errors import ShrinkfoldError
+
+    if args.synthesize:
+        raise ShrinkfoldError("--synthesize: pattern families are not in this version yet")
+    if not args.element_mm > 0 or args.max_evals < 1:
+        raise ShrinkfoldError("--element-mm must be > 0 and --max-evals >= 1")
+    from shrinkfold.sim.calibrate import calibrate, results_table
+
+    _, results = calibrate(
+        args.measurements, args.out, args.element_mm, args.max_evals, _progress(args.quiet)
+    )
+    print(results_table(results))
     return 0
 
 

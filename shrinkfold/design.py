@@ -90,10 +90,9 @@ class Design:
     def codes(self) -> Codes:
         """The design's codes with every centre on the CONTRACT grid."""
         if self.target is not None and not self.patches:
-            raise ShrinkfoldError(
-                f"design {self.name!r}: target surfaces are mapped to codes by the surface "
-                f"mapper, which this version of shrinkfold does not have yet; give patches"
-            )
+            from shrinkfold.surface.mapper import map_design
+
+            return map_design(self.name, self.target, self.patch_size_mm, self.film).codes
         if not self.patch_size_mm > 0:
             raise ShrinkfoldError(
                 f"design {self.name!r}: patch size {self.patch_size_mm:g} mm must be > 0"

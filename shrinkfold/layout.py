@@ -133,6 +133,8 @@ def polygons_of(cs: mf.CrossSection) -> tuple[Polygon, ...]:
         rings = [r for r in rings if abs(ring_area(r)) > AREA_EPS_MM2]
         outers = [r for r in rings if ring_area(r) > 0]
         holes = [r for r in rings if ring_area(r) < 0]
+        if not outers:  # a part whose rings were all below the area threshold
+            continue
         if len(outers) != 1:  # decompose() gives connected parts: one outer ring each
             raise AssertionError(f"a connected cross-section with {len(outers)} outer rings")
         out.append(Polygon(_canonical(outers[0]), tuple(_canonical(h) for h in holes)))

@@ -77,10 +77,15 @@ def build_summary(out: Path) -> dict[str, Any]:
 
 def regen_design(script: Path, outputs: Path) -> dict[str, Any]:
     """Build one design (checks allowed to fail: the golden file records the status)."""
+    # The fold simulation is left out until the solver meets its speed target: with it, regen
+    # of the bowl alone takes minutes (docs/simulation.md); the simulator has its own tests.
     result = build(
         script,
         BuildOptions(
-            out=outputs / script.stem, allow_failed_checks=True, argv=["regen", str(script)]
+            out=outputs / script.stem,
+            allow_failed_checks=True,
+            skip=frozenset({"sim"}),
+            argv=["regen", str(script)],
         ),
     )
     return build_summary(result.out)

@@ -40,9 +40,14 @@ def root() -> Path:
 def cli(tmp_path: Path) -> Callable[..., Run]:
     """Run ``python -m shrinkfold ARGS`` in ``tmp_path`` (a real process: exit codes, stderr)."""
 
-    def run(*args: str | Path, cwd: Path | None = None) -> Run:
+    def run(*args: str | Path, cwd: Path | None = None, sim: bool = False) -> Run:
+        """``sim=False`` adds ``--skip sim`` to a ``build`` without ``--skip``: the fold
+        simulation has its own tests, and would otherwise dominate the suite's time."""
+        argv = [str(a) for a in args]
+        if argv and argv[0] == "build" and not sim and "--skip" not in argv:
+            argv += ["--skip", "sim"]
         proc = subprocess.run(
-            [sys.executable, "-m", "shrinkfold", *map(str, args)],
+            [sys.executable, "-m", "shrinkfold", *argv],
             cwd=cwd or tmp_path,
             capture_output=True,
             text=True,

@@ -214,7 +214,7 @@ def test_missing_or_folder_source(cli, tmp_path: Path) -> None:  # type: ignore[
     assert_one_line_error(cli("build", tmp_path), "is a folder")
     surface = tmp_path / "bowl.stl"
     surface.write_text("solid x\nendsolid x\n")
-    assert_one_line_error(cli("build", surface), "need the surface mapper")
+    assert_one_line_error(cli("build", surface), "no triangles")
 
 
 def test_usage_errors_exit_2(cli) -> None:  # type: ignore[no-untyped-def]

@@ -1,0 +1,96 @@
+"""Fold-simulator benchmark (CONTRACT): an S x S mm film of 10 mm one-axis patches, each with
+three 1.0 mm bars on the bottom side at 1/6, 1/2, 5/6 of the patch, bars along y where row + col
+is even and along x where it is odd; solved cold to convergence (gradient norm below 1e-6 of its
+initial value). Prints figures; never fails on time.
+
+    python bench/sim_bench.py --size-mm 100 --element-mm 0.5 [--json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import resource
+import sys
+import time
+
+import numpy as np
+from shrinkfold.sim.mesh import build_mesh
+from shrinkfold.sim.model import build_model
+from shrinkfold.sim.solver import ShapeMatchingSolver, State
+from shrinkfold.sim.stage import material_from_calibration
+
+from shrinkfold.calibration import load_calibration
+from shrinkfold.codes import Codes, FilmSettings, Patch, Pattern
+from shrinkfold.layout import layout_from_codes
+
+PATCH_MM = 10.0
+
+
+def benchmark_codes(size_mm: float) -> Codes:
+    cal = load_calibration()
+    n = max(1, round(size_mm / PATCH_MM))
+    patches = []
+    for r in range(n):
+        for c in range(n):
+            axis = 0.0 if (r + c) % 2 == 0 else 90.0  # axis 0: bars run along y
+            patches.append(
+                Patch(
+                    r,
+                    c,
+                    ((c + 0.5) * PATCH_MM, (r + 0.5) * PATCH_MM),
+                    "one_axis",
+                    axis,
+                    0.238,
+                    "up",
+                    pattern=Pattern("bars", "bottom", 1.0, count=3),
+                )
+            )
+    return Codes(
+        PATCH_MM, tuple(patches), film=FilmSettings(cal.film_thickness_mm, cal.resin_thickness_mm)
+    )
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--size-mm", type=float, default=20.0)
+    parser.add_argument("--element-mm", type=float, default=0.5)
+    parser.add_argument("--max-iterations", type=int, default=5000)
+    parser.add_argument("--json", action="store_true")
+    args = parser.parse_args()
+    started = time.perf_counter()
+    cal = load_calibration()
+    layout = layout_from_codes(benchmark_codes(args.size_mm))
+    mesh = build_mesh(layout, args.element_mm)
+    model = build_model(mesh, material_from_calibration(cal))
+    solver = ShapeMatchingSolver(model)
+    factor_s = solver.timings["factor"]
+    result = solver.solve(State(mesh.vertices), max_iterations=args.max_iterations, tol=1e-6)
+    total = time.perf_counter() - started
+    z = result.state.positions[:, 2]
+    film = mesh.hexes[mesh.kind == 0].reshape(-1)
+    figures = {
+        "size_mm": args.size_mm,
+        "element_mm": args.element_mm,
+        "layers": len(np.unique(mesh.zeta[:, 0])),
+        "vertices": mesh.n_vertices,
+        "elements": mesh.n_elements,
+        "factor_s": round(factor_s, 3),
+        "ms_per_iter": round(1000 * (result.seconds / max(result.iterations, 1)), 2),
+        "iterations": result.iterations,
+        "converged": bool(result.converged),
+        "total_s": round(total, 2),
+        "peak_rss_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
+        "z_span_mm": round(float(np.ptp(z[film])), 3),
+        "split_s": {k: round(v, 3) for k, v in result.timings.items()},
+        "backend": solver.factor.backend,
+    }
+    if not args.json:
+        for k, v in figures.items():
+            print(f"{k:>12}: {v}")
+    print(json.dumps(figures))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,45 @@
+"""build123d faces and shells -> triangles, with a stated tessellation tolerance."""
+
+from __future__ import annotations
+
+from typing import Any, Final
+
+import numpy as np
+
+from shrinkfold.errors import ShrinkfoldError
+from shrinkfold.surface.mesh import TriSurface
+
+#: Chordal deviation of the tessellation from the exact CAD surface (mm).
+TESSELLATION_TOL_MM: Final = 0.01
+#: Angular deflection between neighbouring facets (degrees).
+TESSELLATION_ANGLE_DEG: Final = 5.0
+
+
+def tessellate_shape(shape: Any, source: str, scale: float = 1.0) -> TriSurface:
+    """Triangulate every face of a build123d shape (Face, Shell, Solid, Compound).
+
+    Args:
+        shape: the build123d shape, lengths in its own unit.
+        source: name for messages.
+        scale: mm per unit of the shape's coordinates.
+
+    Returns:
+        A raw TriSurface (vertices repeated per face; validation merges them).
+
+    Raises:
+        ShrinkfoldError: the shape has no faces.
+    """
+    faces = list(shape.faces()) if hasattr(shape, "faces") else []
+    if not faces:
+        raise ShrinkfoldError(
+            f"{source}: no faces to map (a STEP/BREP file or shape without faces)"
+        )
+    verts, tris, offset = [], [], 0
+    for face in faces:
+        points, triangles = face.tessellate(TESSELLATION_TOL_MM / scale, TESSELLATION_ANGLE_DEG)
+        p = np.array([[v.X, v.Y, v.Z] for v in points], dtype=np.float64).reshape(-1, 3)
+        t = np.asarray(triangles, dtype=np.int64).reshape(-1, 3)
+        verts.append(p * scale)
+        tris.append(t + offset)
+        offset += len(p)
+    return TriSurface(np.concatenate(verts), np.concatenate(tris), source)

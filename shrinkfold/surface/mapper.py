@@ -1,0 +1,296 @@
+"""The chain target surface -> flat film -> codes, and the shrink compensation.
+
+1. load (:mod:`.loaders`) and validate (:mod:`.validate`) the target, in mm;
+2. flatten it (:mod:`.flatten`): an isometric-as-possible image ``uv`` at the target's size,
+   rigidly aligned with the target's xy projection;
+3. shrink compensation: the film shrinks by R when heated, so the **cut film** is the flat image
+   scaled by 1/R about ``c``, the area-weighted centroid of the target's xy projection
+   (``cut = c + (uv - c) / R``). Everything downstream (outline, patch grid, L, layout) is in
+   cut-film coordinates; only the scale about ``c`` separates them from the target's projection.
+   R is ``film.shrink_ratio`` when the design or codes set it, else the calibration's.
+4. the patch grid of size L on the cut film (CONTRACT), each patch read by :mod:`.measure`.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from shrinkfold.calibration import Calibration, load_calibration
+from shrinkfold.codes import Codes, FilmSettings, Patch, Piece, grid_center
+from shrinkfold.errors import ShrinkfoldError, where_patch
+from shrinkfold.rules import AREA_EPS_MM2
+from shrinkfold.surface import state
+from shrinkfold.surface.flatten import Flattening, flatten
+from shrinkfold.surface.measure import PatchReading, Sampler, read_patch
+from shrinkfold.surface.mesh import TriSurface, vertex_areas, vertex_normals
+
+
+@dataclass(frozen=True)
+class SaddleNote:
+    """A patch of negative Gaussian curvature coded by its dominant one-axis fold."""
+
+    patch: tuple[int, int]
+    error_mm: float
+    phi: float
+
+
+@dataclass
+class SurfaceMap:
+    """Everything the mapping produced (what ``build`` writes besides the codes).
+
+    Attributes:
+        name: design name.
+        codes: the codes (patterns not yet assigned).
+        surface: the validated target (mm), the frame of ``target.ply``.
+        flat: the flattening at target size.
+        cut_uv: (n, 2) float64 the cut-film position of every target vertex (mm).
+        center: (2,) the fixed point of the shrink compensation (mm).
+        shrink_ratio: R used.
+        readings: per patch (row, col) what the rule read.
+        saddles: patches coded by their dominant axis only.
+        seconds: time from the validated surface to the codes.
+    """
+
+    name: str
+    codes: Codes
+    surface: TriSurface
+    flat: Flattening
+    cut_uv: NDArray[np.float64]
+    center: NDArray[np.float64]
+    shrink_ratio: float
+    readings: dict[tuple[int, int], PatchReading] = field(default_factory=dict)
+    saddles: list[SaddleNote] = field(default_factory=list)
+    seconds: float = 0.0
+
+
+def current() -> SurfaceMap | None:
+    """The mapping made for the current source (None for a codes-only source)."""
+    m: SurfaceMap | None = state.current()
+    return m
+
+
+def _outline(cut_uv: NDArray[np.float64], loop: NDArray[np.int64]) -> Piece:
+    ring = cut_uv[loop]
+    x, y = ring[:, 0], ring[:, 1]
+    if float((x * np.roll(y, -1) - np.roll(x, -1) * y).sum()) < 0:
+        ring = ring[::-1]
+    return Piece(outer=tuple((float(a), float(b)) for a, b in ring))
+
+
+def _grid(
+    piece: Piece, L: float
+) -> tuple[tuple[float, float], list[tuple[int, int, bool, NDArray[np.float64]]]]:
+    """Grid origin and the patches touching the film: (row, col, clipped, sample centre)."""
+    from shrinkfold.layout import cross_section, piece_polygon, square
+
+    film = cross_section([piece_polygon(piece)])
+    ring = np.asarray(piece.outer)
+    x0, y0 = ring.min(axis=0)
+    x1, y1 = ring.max(axis=0)
+    cols = max(1, math.ceil((x1 - x0) / L - 1e-9))
+    rows = max(1, math.ceil((y1 - y0) / L - 1e-9))
+    out = []
+    for r in range(rows):
+        for c in range(cols):
+            center = grid_center((float(x0), float(y0)), L, r, c)
+            part = square(center, L) ^ film
+            area = part.area()
+            if area <= AREA_EPS_MM2:
+                continue
+            clipped = area < L * L - AREA_EPS_MM2
+            sample = np.asarray(center)
+            if clipped:
+                pts = np.concatenate([np.asarray(p) for p in part.to_polygons()])
+                sample = pts.mean(axis=0) if len(pts) else sample
+            out.append((r, c, clipped, sample))
+    return (float(x0), float(y0)), out
+
+
+def map_surface(
+    surface: TriSurface,
+    *,
+    name: str,
+    patch_size_mm: float = 10.0,
+    film: FilmSettings | None = None,
+    calibration: Calibration | None = None,
+    record: bool = True,
+    units: str | None = None,
+) -> SurfaceMap:
+    """Map a (raw) target surface in mm to codes.
+
+    Args:
+        surface: the target (validated here).
+        name: design name.
+        patch_size_mm: L on the cut film (mm).
+        film: thicknesses and optional shrink ratio (default FilmSettings()).
+        calibration: unscaled calibration (default: the shipped one).
+        record: remember the result as the current build's mapping.
+        units: the units the file was read in (for the "is the file in metres?" hint).
+
+    Raises:
+        ShrinkfoldError: invalid surface, flattening beyond tolerance, patch larger than the
+            part, phi beyond the calibration (how many, the worst, the largest L that works).
+    """
+    from shrinkfold.surface.validate import boundary_loop, validate_surface
+
+    film = film or FilmSettings()
+    calibration = calibration or load_calibration(state.calibration_spec())
+    surface = validate_surface(surface, units or state.units())
+    started = time.monotonic()
+    flat = flatten(surface)
+    R = film.shrink_ratio if film.shrink_ratio is not None else calibration.shrink_ratio
+    V, F = surface.vertices, surface.faces
+    w = vertex_areas(V, F)
+    center = (V[:, :2] * w[:, None]).sum(0) / w.sum()
+    cut_uv = center + (flat.uv - center) / R
+    piece = _outline(cut_uv, boundary_loop(F))
+    sampler = Sampler(flat.uv, V, F, vertex_normals(V, F), center, R)
+    codes, readings, saddles = _codes(
+        surface.source, sampler, piece, patch_size_mm, film, calibration, R
+    )
+    result = SurfaceMap(
+        name=name,
+        codes=codes,
+        surface=surface,
+        flat=flat,
+        cut_uv=cut_uv,
+        center=center,
+        shrink_ratio=R,
+        readings=readings,
+        saddles=saddles,
+        seconds=time.monotonic() - started,
+    )
+    if record:
+        state.record(result)
+    return result
+
+
+def _read_all(
+    sampler: Sampler,
+    piece: Piece,
+    L: float,
+    film: FilmSettings,
+    scaled: Calibration,
+) -> tuple[tuple[float, float], dict[tuple[int, int], tuple[bool, PatchReading | None]]]:
+    origin, cells = _grid(piece, L)
+    uncoated = {t: scaled.curve(t).phi_min for t in ("one_axis", "dual_axis")}
+    out: dict[tuple[int, int], tuple[bool, PatchReading | None]] = {}
+    for r, c, clipped, sample in cells:
+        reading = read_patch(
+            sampler, sample, L, film.thickness_mm, film.resin_thickness_mm, uncoated
+        )
+        if reading is None and clipped:
+            reading = read_patch(
+                sampler,
+                np.asarray(grid_center(origin, L, r, c)),
+                L,
+                film.thickness_mm,
+                film.resin_thickness_mm,
+                uncoated,
+            )
+        out[(r, c)] = (clipped, reading)
+    # slivers no direction could read take the code of the nearest read patch
+    read = {k: v[1] for k, v in out.items() if v[1] is not None}
+    if not read:
+        raise ShrinkfoldError("no patch could be read: the part is smaller than one patch")
+    for key, (clipped, reading) in out.items():
+        if reading is None:
+            near = min(read, key=lambda k: (k[0] - key[0]) ** 2 + (k[1] - key[1]) ** 2)
+            out[key] = (clipped, read[near])
+    return origin, out
+
+
+def _beyond(
+    readings: dict[tuple[int, int], tuple[bool, PatchReading | None]], scaled: Calibration
+) -> list[tuple[tuple[int, int], PatchReading]]:
+    bad = []
+    for key, (_, rd) in readings.items():
+        if rd is not None and rd.type != "flat" and rd.phi > scaled.curve(rd.type).phi_max + 1e-12:
+            bad.append((key, rd))
+    return bad
+
+
+def _codes(
+    source: str,
+    sampler: Sampler,
+    piece: Piece,
+    L: float,
+    film: FilmSettings,
+    calibration: Calibration,
+    R: float,
+) -> tuple[Codes, dict[tuple[int, int], PatchReading], list[SaddleNote]]:
+    ring = np.asarray(piece.outer)
+    extent = ring.max(axis=0) - ring.min(axis=0)
+    if extent.max() < L:
+        raise ShrinkfoldError(
+            f"{source}: patch size {L:g} mm is larger than the part ({extent[0]:.1f} x "
+            f"{extent[1]:.1f} mm on the cut film); choose a smaller --patch-size"
+        )
+    scaled = calibration.for_patch_size(L)
+    origin, readings = _read_all(sampler, piece, L, film, scaled)
+    bad = _beyond(readings, scaled)
+    if bad:
+        key, worst = max(bad, key=lambda kr: kr[1].phi / scaled.curve(kr[1].type).phi_max)
+        fits = None
+        lo = calibration.measured_patch_mm * 0.5
+        trial = math.floor((L - 0.5) * 2) / 2
+        while trial >= lo - 1e-9:
+            sc = calibration.for_patch_size(trial)
+            if not _beyond(_read_all(sampler, piece, trial, film, sc)[1], sc):
+                fits = trial
+                break
+            trial -= 0.5
+        advice = (
+            f"the largest patch size that works is {fits:g} mm (--patch-size {fits:g})"
+            if fits
+            else f"no patch size down to {lo:g} mm works: the surface is too curved for "
+            f"calibration '{calibration.name}'"
+        )
+        raise ShrinkfoldError(
+            f"{source}: {len(bad)} patch{'es' if len(bad) > 1 else ''} curve beyond calibration "
+            f"'{calibration.name}' at {L:g} mm patches (worst {where_patch(*key)}: {worst.type} "
+            f"phi {worst.phi:.3f} > {scaled.curve(worst.type).phi_max:.3f}); {advice}"
+        )
+    patches, final, saddles = [], {}, []
+    for (r, c), (clipped, rd) in sorted(readings.items()):
+        assert rd is not None
+        final[(r, c)] = rd
+        patches.append(
+            Patch(
+                row=r,
+                col=c,
+                center_mm=grid_center(origin, L, r, c),
+                type=rd.type,
+                axis_deg=round(rd.axis_deg, 6) % (90.0 if rd.type == "dual_axis" else 180.0),
+                phi=rd.phi,
+                orientation=rd.orientation,
+                clipped=clipped,
+            )
+        )
+        if rd.saddle_error_mm is not None:
+            saddles.append(SaddleNote((r, c), rd.saddle_error_mm, rd.phi))
+    codes = Codes(patch_size_mm=L, patches=tuple(patches), film=film, outline=(piece,))
+    return codes, final, saddles
+
+
+def map_file(path: Path, *, patch_size_mm: float | None, units: str = "mm") -> SurfaceMap:
+    """Load, validate and map a surface file (the design name is the file's stem)."""
+    from shrinkfold.surface.loaders import load_file
+
+    surface = load_file(path, units)
+    return map_surface(surface, name=path.stem, patch_size_mm=patch_size_mm or 10.0, units=units)
+
+
+def map_design(name: str, target: Any, patch_size_mm: float, film: FilmSettings) -> SurfaceMap:
+    """Map a design's ``target`` (see :func:`.loaders.load_object`)."""
+    from shrinkfold.surface.loaders import load_object
+
+    surface = load_object(target, f"design {name!r} target")
+    return map_surface(surface, name=name, patch_size_mm=patch_size_mm, film=film)

@@ -1,0 +1,173 @@
+"""Fit the simulator's material parameters to coupon measurements (Table 2 or the user's own).
+
+The fit uses the **one-axis rows only**; the dual-axis rows are predicted as a held-out check.
+Each coupon is simulated exactly as printed by ``designs/coupons.py`` (one 10 mm patch, three
+bars or a cross on the bottom side) and read with the same caliper as every other phi.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, replace
+
+import numpy as np
+from numpy.typing import NDArray
+from shrinkfold.sim.caliper import CaliperReading, read_patch
+from shrinkfold.sim.mesh import build_mesh
+from shrinkfold.sim.model import Material, build_model
+from shrinkfold.sim.solver import ShapeMatchingSolver, State
+
+from shrinkfold.calibration import Calibration
+from shrinkfold.codes import Codes, Patch, Pattern
+from shrinkfold.layout import layout_from_codes
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class CouponResult:
+    ptype: str
+    sample: str
+    bar_width_mm: float
+    measured_phi: float
+    predicted: CaliperReading
+    converged: bool
+
+    @property
+    def error(self) -> float:
+        return self.predicted.phi - self.measured_phi
+
+
+class CouponSimulator:
+    """Simulates calibration coupons; keeps each coupon's last solution as a warm start."""
+
+    def __init__(
+        self,
+        patch_size_mm: float,
+        film_thickness_mm: float,
+        resin_thickness_mm: float,
+        element_mm: float = 0.25,
+        max_iterations: int = 3000,
+        tol: float = 1e-6,
+    ) -> None:
+        self.L = patch_size_mm
+        self.t = film_thickness_mm
+        self.r = resin_thickness_mm
+        self.element_mm = element_mm
+        self.max_iterations = max_iterations
+        self.tol = tol
+        self._warm: dict[tuple[str, float], Array] = {}
+
+    def simulate(
+        self, ptype: str, width_mm: float, material: Material
+    ) -> tuple[CaliperReading, bool]:
+        from shrinkfold.codes import FilmSettings
+
+        dual = ptype == "dual_axis"
+        pattern = (
+            Pattern("cross" if dual else "bars", "bottom", width_mm) if width_mm > 0 else Pattern()
+        )
+        center = (self.L / 2, self.L / 2)
+        patch = Patch(
+            0, 0, center, "dual_axis" if dual else "one_axis", 0.0, 0.1, "up", pattern=pattern
+        )
+        codes = Codes(self.L, (patch,), film=FilmSettings(self.t, self.r))
+        mesh = build_mesh(layout_from_codes(codes), self.element_mm)
+        solver = ShapeMatchingSolver(build_model(mesh, material))
+        key = (ptype, round(width_mm, 6))
+        start = self._warm.get(key)
+        if start is None or start.shape != mesh.vertices.shape:
+            start = mesh.vertices
+        result = solver.solve(State(start), max_iterations=self.max_iterations, tol=self.tol)
+        self._warm[key] = result.state.positions
+        reading = read_patch(mesh, result.state.positions, center, self.L, 0.0, dual)
+        return reading, result.converged
+
+
+def predict_rows(
+    calibration: Calibration,
+    material: Material,
+    simulator: CouponSimulator,
+    types: Sequence[str] = ("one_axis", "dual_axis"),
+) -> list[CouponResult]:
+    """Simulate every row of ``calibration`` of the given types."""
+    out = []
+    for ptype in types:
+        curve = calibration.curve(ptype)
+        for sample, width, phi in zip(curve.samples, curve.widths_mm, curve.phis, strict=True):
+            reading, converged = simulator.simulate(ptype, width, material)
+            out.append(CouponResult(ptype, sample, width, phi, reading, converged))
+    return out
+
+
+def fit_material(
+    calibration: Calibration,
+    start: Material,
+    simulator: CouponSimulator,
+    max_evaluations: int = 60,
+    progress: Callable[[str], None] | None = None,
+) -> tuple[Material, list[CouponResult]]:
+    """Least-squares fit of (shrink ratio, resin stiffness, side difference) on one-axis rows.
+
+    Nelder-Mead on (R, log10 stiffness, side difference); each evaluation simulates the one-axis
+    coupons to convergence (warm-started from the previous evaluation).
+    """
+    from scipy.optimize import minimize
+
+    def material(p: Array) -> Material:
+        return replace(
+            start,
+            shrink_ratio=float(np.clip(p[0], 0.5, 0.999)),
+            resin_stiffness=float(10 ** np.clip(p[1], -1, 3)),
+            side_difference=float(np.clip(p[2], -0.05, 0.05)),
+        )
+
+    evaluations = 0
+
+    def cost(p: Array) -> float:
+        nonlocal evaluations
+        evaluations += 1
+        rows = predict_rows(calibration, material(p), simulator, ("one_axis",))
+        value = float(sum(r.error**2 for r in rows))
+        if progress is not None:
+            worst = max(abs(r.error) for r in rows)
+            m = material(p)
+            progress(
+                f"fit {evaluations}/{max_evaluations}: R {m.shrink_ratio:.4f} stiffness "
+                f"{m.resin_stiffness:.3g} side {m.side_difference:+.4f}: worst one-axis error "
+                f"{worst:.4f}"
+            )
+        return value
+
+    x0 = np.array(
+        [start.shrink_ratio, math.log10(max(start.resin_stiffness, 1e-3)), start.side_difference]
+    )
+    result = minimize(
+        cost,
+        x0,
+        method="Nelder-Mead",
+        options={
+            "maxfev": max_evaluations,
+            "xatol": 1e-4,
+            "fatol": 1e-7,
+            "initial_simplex": x0 + np.array([[0, 0, 0], [0.01, 0, 0], [0, 0.2, 0], [0, 0, 0.005]]),
+        },
+    )
+    best = material(result.x)
+    return best, predict_rows(calibration, best, simulator)
+
+
+def results_table(results: Sequence[CouponResult]) -> str:
+    """Measured vs predicted, one line per row, the fitted and held-out rows marked."""
+    lines = [
+        f"{'type':<10}{'row':>4}{'l (mm)':>8}{'measured':>10}{'predicted':>11}{'error':>8}  role"
+    ]
+    for r in results:
+        role = "fitted" if r.ptype == "one_axis" else "held out"
+        note = "" if r.converged else " (not converged)"
+        lines.append(
+            f"{r.ptype:<10}{r.sample:>4}{r.bar_width_mm:>8.2f}{r.measured_phi:>10.3f}"
+            f"{r.predicted.phi:>11.3f}{r.error:>+8.3f}  {role}{note}"
+        )
+    return "\n".join(lines)

@@ -1,0 +1,85 @@
+"""Distance between the predicted fold and the target (CONTRACT ``metrics.json``).
+
+The fold's mid-surface is rigidly aligned to the target (best fit, no scaling: ICP on
+point-to-surface closest points), then both surfaces are sampled area-uniformly (at least one
+sample per 0.25 mm^2) and each sample's distance to the other surface is measured: ``max`` is the
+larger one-sided maximum, ``mean`` and ``rms`` are pooled over both directions.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from shrinkfold.sim.stage import align_rigid
+
+Array = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+SAMPLE_AREA_MM2 = 0.25
+
+
+@dataclass(frozen=True)
+class Distance:
+    max_mm: float
+    mean_mm: float
+    rms_mm: float
+    alignment_rms_mm: float
+    aligned: Array  # (n, 3) the moving surface's vertices after alignment
+    vertex_distance: Array  # (n,) distance of each aligned vertex to the target, mm
+
+
+def sample_surface(V: Array, F: IntArray, rng: np.random.Generator) -> Array:
+    """Area-uniform samples, at least one per 0.25 mm^2 (and at every vertex)."""
+    tri = V[F]
+    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    count = max(int(np.ceil(area.sum() / SAMPLE_AREA_MM2)), 1)
+    which = rng.choice(len(F), size=count, p=area / area.sum())
+    r1, r2 = rng.random(count), rng.random(count)
+    s = np.sqrt(r1)
+    a, b, c = 1 - s, s * (1 - r2), s * r2
+    pts = a[:, None] * tri[which, 0] + b[:, None] * tri[which, 1] + c[:, None] * tri[which, 2]
+    return np.concatenate([pts, V])
+
+
+def _closest(V: Array, F: IntArray, points: Array) -> tuple[Array, Array]:
+    import trimesh
+
+    mesh = trimesh.Trimesh(V, F, process=False)
+    closest, distance, _ = trimesh.proximity.closest_point(mesh, points)  # type: ignore[no-untyped-call]
+    return np.asarray(closest), np.asarray(distance)
+
+
+def fold_distance(
+    fold_V: Array, fold_F: IntArray, target_V: Array, target_F: IntArray, icp_iterations: int = 20
+) -> Distance:
+    """Align the fold to the target and measure the two-sided point-to-surface distances (mm)."""
+    rng = np.random.default_rng(0)
+    # start from the centroids (the fold is in the flat frame, the target in its own)
+    moving = fold_V + (target_V.mean(axis=0) - fold_V.mean(axis=0))
+    probe = moving[rng.choice(len(moving), size=min(len(moving), 4000), replace=False)]
+    rms = np.inf
+    for _ in range(icp_iterations):
+        closest, dist = _closest(target_V, target_F, probe)
+        R, t = align_rigid(probe, closest)
+        probe = probe @ R.T + t
+        moving = moving @ R.T + t
+        new_rms = float(np.sqrt(np.mean(dist**2)))
+        if abs(rms - new_rms) < 1e-7:
+            break
+        rms = new_rms
+    _, vertex_distance = _closest(target_V, target_F, moving)
+    a = sample_surface(moving, fold_F, rng)
+    b = sample_surface(target_V, target_F, rng)
+    _, d_ab = _closest(target_V, target_F, a)
+    _, d_ba = _closest(moving, fold_F, b)
+    pooled = np.concatenate([d_ab, d_ba])
+    return Distance(
+        max_mm=float(max(d_ab.max(), d_ba.max())),
+        mean_mm=float(pooled.mean()),
+        rms_mm=float(np.sqrt(np.mean(pooled**2))),
+        alignment_rms_mm=float(np.sqrt(np.mean(vertex_distance**2))),
+        aligned=moving,
+        vertex_distance=vertex_distance,
+    )

@@ -1,0 +1,38 @@
+"""``shrinkfold simulate OUT``: simulate an existing build folder again (e.g. finer elements)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from shrinkfold.sim.stage import SimSettings, run_simulation_stage
+
+from shrinkfold.calibration import parse_calibration
+from shrinkfold.codes import read_codes
+from shrinkfold.errors import ShrinkfoldError
+from shrinkfold.layout import read_layout
+
+
+def simulate_folder(
+    out: Path, element_mm: float | None, progress: Callable[[str], None]
+) -> dict[str, Any]:
+    """Read codes, layout and calibration from ``out``, simulate, write the fold outputs there.
+
+    Raises:
+        ShrinkfoldError: ``out`` is not a build folder.
+    """
+    out = Path(out)
+    for name in ("codes.json", "layout.json", "calibration.toml"):
+        if not (out / name).is_file():
+            raise ShrinkfoldError(
+                f"{out}: not a build folder ({name} is missing); run shrinkfold build first"
+            )
+    codes = read_codes(out / "codes.json")
+    layout = read_layout(out / "layout.json")
+    text = (out / "calibration.toml").read_text(encoding="utf-8")
+    calibration = parse_calibration(text, str(out / "calibration.toml")).for_patch_size(
+        codes.patch_size_mm
+    )
+    settings = SimSettings(element_mm=element_mm or SimSettings.element_mm)
+    return run_simulation_stage(out, codes, layout, calibration, settings, progress, out.name)

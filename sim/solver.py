@@ -1,0 +1,288 @@
+"""Shape-matching solver (paper Eq. 1-2) with Anderson acceleration.
+
+E(V) = sum_i w_i || N V_i - N V'_i ||^2, N = I_8 - 1/8, where V'_i is element i's target shape
+rotated onto it (the projection). Local step: the best-fit rotation of every element at once
+(batched SVD). Global step: one sparse SPD solve with the matrix L = sum_i w_i S_i^T N S_i,
+factorised once (CHOLMOD with a fill-reducing ordering, scipy's SuperLU as the fallback).
+
+Plain local/global iteration barely folds a thin film (bending is the softest mode), so Anderson
+acceleration of the fixed-point map x -> global(local(x)) is the core; a step is accepted only if
+it lowers the energy, else the plain step (which never raises it) is taken and the history reset.
+Convergence: the gradient norm ||L x - b(R(x))|| below ``tol`` times its initial value.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import NDArray
+from shrinkfold.sim.model import Model
+
+Array = NDArray[np.float64]
+
+#: The 8x8 centring matrix N of Eq. 1.
+N8 = np.eye(8) - np.full((8, 8), 1.0 / 8.0)
+
+
+def polar_rotations(M: Array, iterations: int = 8) -> Array:
+    """Rotation factors of the polar decompositions of M (m, 3, 3), vectorised.
+
+    Scaled Newton iteration X <- (g X + X^-T / g) / 2, g = |det X|^(-1/3), on the nine entries
+    as separate arrays (numpy's batched SVD costs about 4 us per 3x3 here, this well under 1 us).
+    Elements that have not converged, or whose M is inverted or singular, fall back to the SVD.
+    """
+    a = M.reshape(-1, 9).T.copy()
+    c = np.empty_like(a)
+    for _ in range(iterations):
+        a0, a1, a2, a3, a4, a5, a6, a7, a8 = a
+        c[0] = a4 * a8 - a5 * a7
+        c[1] = a5 * a6 - a3 * a8
+        c[2] = a3 * a7 - a4 * a6
+        c[3] = a2 * a7 - a1 * a8
+        c[4] = a0 * a8 - a2 * a6
+        c[5] = a1 * a6 - a0 * a7
+        c[6] = a1 * a5 - a2 * a4
+        c[7] = a2 * a3 - a0 * a5
+        c[8] = a0 * a4 - a1 * a3
+        det = a0 * c[0] + a1 * c[1] + a2 * c[2]
+        det = np.where(np.abs(det) > 1e-300, det, 1e-300)
+        g = np.abs(det) ** (-1.0 / 3.0)
+        a = 0.5 * (g * a + c / (g * det))
+    R = np.ascontiguousarray(a.T).reshape(-1, 3, 3)
+    err = np.abs(np.matmul(R.transpose(0, 2, 1), R) - np.eye(3)).max(axis=(1, 2))
+    bad = (err > 1e-9) | (np.linalg.det(R) < 0.5)
+    if bad.any():
+        U, _, Vt = np.linalg.svd(M[bad])
+        d = np.linalg.det(U @ Vt)
+        U[:, :, 2] *= d[:, None]
+        R[bad] = U @ Vt
+    return R
+
+
+@dataclass
+class State:
+    """What changes during a solve: vertex positions (n, 3) mm and element rotations (m, 3, 3)."""
+
+    positions: Array
+    rotations: Array | None = None
+
+
+@dataclass
+class SolveResult:
+    """Outcome of :meth:`ShapeMatchingSolver.solve`."""
+
+    state: State
+    iterations: int
+    converged: bool
+    energy: list[float]
+    grad_norm: list[float]
+    seconds: float
+    timings: dict[str, float] = field(default_factory=dict)
+
+
+def piece_pins(L: sp.spmatrix, rest: Array) -> NDArray[np.int64]:
+    """One vertex per connected component of L's graph: nearest its bottom-face centre."""
+    from scipy.sparse.csgraph import connected_components
+
+    count, labels = connected_components(L, directed=False)
+    pins = []
+    for c in range(count):
+        members = np.flatnonzero(labels == c)
+        low = members[rest[members, 2] <= rest[members, 2].min() + 1e-9]
+        centre = rest[members, :2].mean(axis=0)
+        pins.append(int(low[np.argmin(np.linalg.norm(rest[low, :2] - centre, axis=1))]))
+    return np.asarray(pins, dtype=np.int64)
+
+
+class _Factor:
+    """A prefactorised SPD matrix: CHOLMOD if scikit-sparse is installed, else SuperLU."""
+
+    def __init__(self, matrix: sp.csc_matrix) -> None:
+        self.backend: str
+        try:
+            from sksparse.cholmod import cholesky
+
+            self._solve: Callable[[Array], Array] = cholesky(matrix, ordering_method="amd")
+            self.backend = "cholmod"
+        except ImportError:  # pragma: no cover - the pinned install has scikit-sparse
+            from scipy.sparse.linalg import splu
+
+            lu = splu(matrix, permc_spec="COLAMD")
+            self._solve = lu.solve
+            self.backend = "superlu"
+
+    def __call__(self, rhs: Array) -> Array:
+        return np.asarray(self._solve(rhs))
+
+
+class ShapeMatchingSolver:
+    """Validates and prefactors once (``__init__``); :meth:`solve` runs from any state.
+
+    Args:
+        model: targets and weights.
+        pin_weight: stiffness of the pins relative to the mean diagonal of L.
+
+    One vertex per connected piece of film is held where it is (the translation null space of
+    each piece): the one nearest the centre of the piece's bottom face.
+    """
+
+    def __init__(self, model: Model, pin_weight: float = 1.0) -> None:
+        t0 = time.perf_counter()
+        mesh = model.mesh
+        hexes = mesh.hexes
+        m, n = mesh.n_elements, mesh.n_vertices
+        self.model = model
+        self.hexes = hexes
+        self.weights = model.weights
+        w = model.weights
+        rows = np.repeat(hexes, 8, axis=1).reshape(-1)
+        cols = np.tile(hexes, (1, 8)).reshape(-1)
+        vals = (w[:, None, None] * N8[None, :, :]).reshape(-1)
+        L = sp.coo_matrix((vals, (rows, cols)), shape=(n, n)).tocsc()
+        self.pins = piece_pins(L, mesh.vertices)
+        self.pin_weight = float(pin_weight * L.diagonal().mean())
+        k = len(self.pins)
+        L = L + sp.coo_matrix((np.full(k, self.pin_weight), (self.pins, self.pins)), shape=(n, n))
+        self.L = L.tocsc()
+        # scatter matrix S^T: (n, 8m) sums element-corner rows into vertices
+        self.St = sp.csr_matrix(
+            (np.ones(8 * m), (hexes.reshape(-1), np.arange(8 * m))), shape=(n, 8 * m)
+        )
+        self.pin_position = mesh.vertices[self.pins].copy()
+        self.factor = _Factor(self.L)
+        self.timings: dict[str, float] = {"factor": time.perf_counter() - t0}
+
+    def retarget(self, model: Model) -> None:
+        """Swap in a model with new targets (same mesh and weights): the factor is reused."""
+        if model.mesh is not self.model.mesh or not np.array_equal(model.weights, self.weights):
+            raise ValueError("retarget needs the same mesh and weights")
+        self.model = model
+
+    # -- the two steps ---------------------------------------------------------------------
+
+    def local(self, positions: Array) -> tuple[Array, float]:
+        """Best-fit rotations (m, 3, 3) of every target onto its element, and the energy."""
+        x = positions[self.hexes]
+        x = x - x.mean(axis=1, keepdims=True)
+        M = np.matmul(x.transpose(0, 2, 1), self.model.targets)
+        R = polar_rotations(M)
+        residual = x - np.matmul(self.model.targets, R.transpose(0, 2, 1))
+        energy = float(np.einsum("m,mai,mai->", self.weights, residual, residual))
+        return R, energy
+
+    def rhs(self, rotations: Array) -> Array:
+        y = self.weights[:, None, None] * np.matmul(
+            self.model.targets, rotations.transpose(0, 2, 1)
+        )
+        b = self.St @ y.reshape(-1, 3)
+        b[self.pins] += self.pin_weight * self.pin_position
+        return np.asarray(b)
+
+    def global_step(self, rotations: Array) -> Array:
+        """Positions (n, 3) minimising E for fixed rotations."""
+        return self.factor(self.rhs(rotations))
+
+    def gradient_norm(self, positions: Array, rotations: Array) -> float:
+        return float(np.linalg.norm(self.L @ positions - self.rhs(rotations)))
+
+    # -- iteration -------------------------------------------------------------------------
+
+    def solve(
+        self,
+        state: State,
+        max_iterations: int = 2000,
+        tol: float = 1e-6,
+        anderson: int = 6,
+        grad_reference: float | None = None,
+        callback: Callable[[int, float, float], None] | None = None,
+    ) -> SolveResult:
+        """Minimise E from ``state``.
+
+        Args:
+            state: start (its positions are not modified).
+            max_iterations: accepted steps at most.
+            tol: converged when the gradient norm is below ``tol`` x its initial value (or
+                ``grad_reference``).
+            anderson: history length of Anderson acceleration (0 = plain local/global).
+            callback: called as (iteration, energy, gradient norm).
+        """
+        t_start = time.perf_counter()
+        times = {"local": 0.0, "global": 0.0, "accel": 0.0}
+        x = state.positions.astype(np.float64).copy()
+        shape = x.shape
+        t = time.perf_counter()
+        R, E = self.local(x)
+        times["local"] += time.perf_counter() - t
+        t = time.perf_counter()
+        g = self.factor(self.rhs(R))
+        times["global"] += time.perf_counter() - t
+        grad0 = float(np.linalg.norm(self.L @ (x - g)))
+        reference = grad_reference if grad_reference is not None else grad0
+        energies, grads = [E], [grad0]
+        dF: list[Array] = []
+        dG: list[Array] = []
+        f_prev: Array | None = None
+        g_prev: Array | None = None
+        converged = reference == 0.0 or grad0 <= tol * reference
+        it = 0
+        while not converged and it < max_iterations:
+            it += 1
+            t = time.perf_counter()
+            f = (g - x).reshape(-1)
+            g_flat = g.reshape(-1)
+            candidate = g
+            if anderson > 0 and f_prev is not None and g_prev is not None:
+                dF.append(f - f_prev)
+                dG.append(g_flat - g_prev)
+                if len(dF) > anderson:
+                    dF.pop(0)
+                    dG.pop(0)
+                F = np.stack(dF, axis=1)
+                gamma, *_ = np.linalg.lstsq(F, f, rcond=None)
+                candidate = (g_flat - np.stack(dG, axis=1) @ gamma).reshape(shape)
+            f_prev, g_prev = f, g_flat
+            times["accel"] += time.perf_counter() - t
+            t = time.perf_counter()
+            R_c, E_c = self.local(candidate)
+            times["local"] += time.perf_counter() - t
+            if E_c <= E or candidate is g:
+                x, R, E = candidate, R_c, E_c
+            else:  # the accelerated point raised the energy: take the plain step, reset
+                t = time.perf_counter()
+                x = g
+                R, E = self.local(x)
+                times["local"] += time.perf_counter() - t
+                dF.clear()
+                dG.clear()
+                f_prev = g_prev = None
+            t = time.perf_counter()
+            g = self.factor(self.rhs(R))
+            times["global"] += time.perf_counter() - t
+            grad = float(np.linalg.norm(self.L @ (x - g)))
+            energies.append(E)
+            grads.append(grad)
+            if callback is not None:
+                callback(it, E, grad)
+            converged = grad <= tol * reference
+        times["factor"] = self.timings["factor"]
+        return SolveResult(
+            state=State(positions=x, rotations=R),
+            iterations=it,
+            converged=converged,
+            energy=energies,
+            grad_norm=grads,
+            seconds=time.perf_counter() - t_start,
+            timings=times,
+        )
+
+
+def solve_model(model: Model, positions: Array | None = None, **kwargs: Any) -> SolveResult:
+    """One-shot: factor and solve ``model`` from ``positions`` (default the rest mesh)."""
+    solver = ShapeMatchingSolver(model)
+    start = model.mesh.vertices if positions is None else positions
+    return solver.solve(State(positions=start), **kwargs)

@@ -1,0 +1,313 @@
+"""The simulation stage of a build: layout -> hex model -> heating ramp -> folded outputs.
+
+Writes ``folded.ply`` (closed boundary of film + resin), ``folded_mid.ply`` (film mid-surface),
+``fold.gif`` (the fold over the heating ramp) and ``metrics.json`` into a build folder.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from shrinkfold.sim.caliper import read_patch
+from shrinkfold.sim.mesh import HexMesh, build_mesh, estimate_size
+from shrinkfold.sim.model import Material, build_model
+from shrinkfold.sim.output import (
+    boundary_colors,
+    boundary_quads,
+    gif_bytes,
+    mid_surface,
+    quads_to_triangles,
+    render,
+    screen_bounds,
+    write_ply,
+)
+from shrinkfold.sim.solver import ShapeMatchingSolver, SolveResult, State
+
+from shrinkfold.calibration import Calibration
+from shrinkfold.codes import Codes
+from shrinkfold.errors import ShrinkfoldError, atomic_write_bytes, atomic_write_text
+from shrinkfold.layout import Layout
+
+Array = NDArray[np.float64]
+Progress = Callable[[str], None]
+
+#: Bytes per element the solver needs (targets, rotations, factor fill), measured on the bench.
+BYTES_PER_ELEMENT = 6000
+
+
+@dataclass(frozen=True)
+class SimSettings:
+    """Discretisation and solver settings (mm)."""
+
+    element_mm: float = 0.5
+    film_layers: int = 2
+    ramp_steps: int = 5
+    ramp_tol: float = 1e-2
+    max_iterations: int = 1500
+    tol: float = 1e-6
+    anderson: int = 6
+
+
+def material_from_calibration(calibration: Calibration, codes: Codes | None = None) -> Material:
+    """The simulator's material: the calibration's fitted ``[sim]`` parameters."""
+    sim = calibration.sim
+    material = Material(
+        shrink_ratio=sim.get("shrink_ratio", 0.9),
+        side_difference=sim.get("side_difference", 0.0),
+        resin_stiffness=sim.get("resin_stiffness", 1.0),
+        resin_shrink=sim.get("resin_shrink", 1.0),
+    )
+    if codes is not None and codes.film.shrink_ratio is not None:
+        # codes.json's film.shrink_ratio overrides the calibration's (CONTRACT), for experiments
+        material = Material(
+            shrink_ratio=codes.film.shrink_ratio,
+            side_difference=material.side_difference,
+            resin_stiffness=material.resin_stiffness,
+            resin_shrink=material.resin_shrink,
+        )
+    return material
+
+
+def _available_bytes() -> int:
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
+
+
+def check_memory(layout: Layout, settings: SimSettings) -> None:
+    """Refuse, before building, a mesh that would not fit in memory."""
+    _, elements = estimate_size(layout, settings.element_mm, settings.film_layers)
+    need = elements * BYTES_PER_ELEMENT
+    have = _available_bytes() // 2
+    if need > have:
+        coarser = settings.element_mm * math.sqrt(need / have) * 1.05
+        raise ShrinkfoldError(
+            f"simulation: {elements} elements at {settings.element_mm:g} mm need about "
+            f"{need / 2**30:.1f} GiB, {have / 2**30:.1f} GiB is free; use --element-mm "
+            f"{math.ceil(coarser * 100) / 100:g} or coarser"
+        )
+
+
+def align_rigid(moving: Array, fixed: Array) -> tuple[Array, Array]:
+    """Best-fit rotation R (3, 3) and translation t (3,) with R @ moving + t ~ fixed (Kabsch)."""
+    mc, fc = moving.mean(axis=0), fixed.mean(axis=0)
+    H = (moving - mc).T @ (fixed - fc)
+    U, _, Vt = np.linalg.svd(H)
+    d = np.sign(np.linalg.det(Vt.T @ U.T))
+    R = Vt.T @ np.diag([1.0, 1.0, d]) @ U.T
+    return R, fc - R @ mc
+
+
+def centre_frame(mesh: HexMesh, positions: Array, radius: float) -> Array:
+    """Move each piece of the fold so the film around its centre keeps its flat pose."""
+    import scipy.sparse as sp
+    from scipy.sparse.csgraph import connected_components
+
+    rest = mesh.vertices
+    n = mesh.n_vertices
+    edges = mesh.hexes[:, [0, 1, 2, 3, 4, 5, 6, 7]]
+    graph = sp.coo_matrix(
+        (np.ones(edges.size - len(edges)), (edges[:, :-1].reshape(-1), edges[:, 1:].reshape(-1))),
+        shape=(n, n),
+    )
+    count, labels = connected_components(graph, directed=False)
+    out = positions.copy()
+    for c in range(count):
+        members = np.flatnonzero(labels == c)
+        centre = rest[members, :2].mean(axis=0)
+        near = members[np.linalg.norm(rest[members, :2] - centre, axis=1) <= radius]
+        if len(near) < 4:
+            near = members
+        R, t = align_rigid(positions[near], rest[near])
+        out[members] = positions[members] @ R.T + t
+    return out
+
+
+@dataclass
+class Fold:
+    mesh: HexMesh
+    positions: Array
+    frames: list[Array]
+    result: SolveResult
+    iterations: int
+
+
+def simulate_layout(
+    layout: Layout, material: Material, settings: SimSettings, progress: Progress
+) -> Fold:
+    """Fold ``layout`` over a quasi-static heating ramp (shrink ramped in ``ramp_steps``)."""
+    check_memory(layout, settings)
+    mesh = build_mesh(layout, settings.element_mm, settings.film_layers)
+    progress(
+        f"simulation: {mesh.n_elements} hexes, {mesh.n_vertices} vertices "
+        f"({settings.element_mm:g} mm elements)"
+    )
+    positions = mesh.vertices.copy()
+    frames = [positions.copy()]
+    total = 0
+    result: SolveResult | None = None
+    solver = ShapeMatchingSolver(build_model(mesh, material.at(1.0 / settings.ramp_steps)))
+    for step in range(1, settings.ramp_steps + 1):
+        solver.retarget(build_model(mesh, material.at(step / settings.ramp_steps)))
+        last = step == settings.ramp_steps
+        # tolerances are relative to the gradient of the flat sheet under this step's targets,
+        # as for a cold solve: the warm start must not make the criterion stricter
+        rotations, _ = solver.local(mesh.vertices)
+        reference = solver.gradient_norm(mesh.vertices, rotations)
+        result = solver.solve(
+            State(positions),
+            max_iterations=settings.max_iterations,
+            tol=settings.tol if last else settings.ramp_tol,
+            anderson=settings.anderson,
+            grad_reference=reference,
+        )
+        positions = result.state.positions
+        total += result.iterations
+        frames.append(positions.copy())
+        progress(
+            f"heating {step}/{settings.ramp_steps}: {result.iterations} iterations, "
+            f"{'converged' if result.converged else 'NOT converged'}"
+        )
+    assert result is not None
+    radius = layout.patch_size_mm / 2
+    frames = [centre_frame(mesh, f, radius) for f in frames]
+    return Fold(mesh=mesh, positions=frames[-1], frames=frames, result=result, iterations=total)
+
+
+def patch_metrics(codes: Codes, fold: Fold) -> list[dict[str, Any]]:
+    """Designed vs predicted caliper phi of every curved patch."""
+    out = []
+    for p in sorted(codes.patches, key=lambda q: q.key):
+        if p.type == "flat" or p.clipped:
+            continue
+        reading = read_patch(
+            fold.mesh,
+            fold.positions,
+            p.center_mm,
+            codes.patch_size_mm,
+            p.axis_deg,
+            p.type == "dual_axis",
+        )
+        out.append(
+            {
+                "row": p.row,
+                "col": p.col,
+                "type": p.type,
+                "phi_design": round(p.phi, 4),
+                "phi_predicted": round(reading.phi, 4),
+                "depth_mm": round(reading.depth_mm, 4),
+                "width_mm": round(reading.width_mm, 4),
+            }
+        )
+    return out
+
+
+def write_fold_outputs(folder: Path, fold: Fold, title: str) -> None:
+    """``folded.ply``, ``folded_mid.ply`` and ``fold.gif`` of a fold."""
+    quads, kinds = boundary_quads(fold.mesh)
+    tris = quads_to_triangles(quads)
+    colors = np.concatenate([boundary_colors(kinds)] * 2)
+    write_ply(folder / "folded.ply", fold.positions, tris)
+    used, mid_tris = mid_surface(fold.mesh)
+    write_ply(folder / "folded_mid.ply", fold.positions[used], mid_tris)
+    bounds = screen_bounds(fold.frames)
+    images = [
+        render(
+            f,
+            tris,
+            colors,
+            bounds=bounds,
+            title=f"{title}: heating {100 * k // (len(fold.frames) - 1)} %",
+        )
+        for k, f in enumerate(fold.frames)
+    ]
+    atomic_write_bytes(folder / "fold.gif", gif_bytes(images + [images[-1]] * 2))
+
+
+def run_simulation_stage(
+    folder: Path,
+    codes: Codes,
+    layout: Layout,
+    calibration: Calibration,
+    settings: SimSettings,
+    progress: Progress,
+    title: str,
+) -> dict[str, Any]:
+    """Simulate, write the fold outputs and ``metrics.json`` into ``folder``; return the metrics."""
+    import time
+
+    started = time.monotonic()
+    material = material_from_calibration(calibration, codes)
+    fold = simulate_layout(layout, material, settings, progress)
+    write_fold_outputs(folder, fold, title)
+    metrics: dict[str, Any] = {
+        "hausdorff_mm": None,
+        "alignment_rms_mm": None,
+        "target": None,
+        "iterations": fold.iterations,
+        "converged": bool(fold.result.converged),
+        "seconds": round(time.monotonic() - started, 3),
+        "element_mm": settings.element_mm,
+        "material": {
+            "shrink_ratio": material.shrink_ratio,
+            "side_difference": material.side_difference,
+            "resin_stiffness": material.resin_stiffness,
+            "resin_shrink": material.resin_shrink,
+        },
+        "patches": patch_metrics(codes, fold),
+    }
+    target = folder / "target.ply"
+    if target.is_file():
+        progress("metrics: aligning the fold to target.ply (ICP) and measuring the distance")
+        metrics.update(target_metrics(folder, fold, target, title))
+    atomic_write_text(folder / "metrics.json", json.dumps(metrics, indent=1) + "\n")
+    return metrics
+
+
+def target_metrics(folder: Path, fold: Fold, target: Path, title: str) -> dict[str, Any]:
+    """Hausdorff figures against the target and ``error_map.png``."""
+    import trimesh
+    from shrinkfold.sim.metrics import fold_distance
+    from shrinkfold.sim.output import png_bytes
+
+    loaded: Any = trimesh.load(target, process=False, force="mesh")
+    tV = np.asarray(loaded.vertices, dtype=np.float64)
+    tF = np.asarray(loaded.faces, dtype=np.int64)
+    used, mid_tris = mid_surface(fold.mesh)
+    dist = fold_distance(fold.positions[used], mid_tris, tV, tF)
+    scale = max(dist.max_mm, 1e-9)
+    level = np.clip(dist.vertex_distance / scale, 0, 1)
+    # blue (0) -> red (max), per vertex, averaged per triangle
+    rgb_v = np.stack(
+        [255 * level, 80 + 60 * (1 - np.abs(2 * level - 1)), 255 * (1 - level)], axis=1
+    )
+    tri_rgb = rgb_v[mid_tris].mean(axis=1)
+    image = render(
+        dist.aligned,
+        mid_tris,
+        tri_rgb,
+        title=f"{title}: distance to target, blue 0 - red {dist.max_mm:.2f} mm",
+    )
+    atomic_write_bytes(folder / "error_map.png", png_bytes(image))
+    return {
+        "hausdorff_mm": {
+            "max": round(dist.max_mm, 4),
+            "mean": round(dist.mean_mm, 4),
+            "rms": round(dist.rms_mm, 4),
+        },
+        "alignment_rms_mm": round(dist.alignment_rms_mm, 4),
+        "target": "target.ply",
+    }

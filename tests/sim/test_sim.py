@@ -1,0 +1,135 @@
+"""The fold simulator: mesh, caliper, solver invariants, outputs, bad input."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from shrinkfold.sim.caliper import read_patch
+from shrinkfold.sim.mesh import FILM, RESIN_BOTTOM, RESIN_TOP, build_mesh
+from shrinkfold.sim.model import Material, build_model
+from shrinkfold.sim.solver import ShapeMatchingSolver, State, polar_rotations
+from shrinkfold.sim.stage import SimSettings, centre_frame, check_memory
+
+from shrinkfold.codes import Codes, Patch, Pattern
+from shrinkfold.errors import ShrinkfoldError
+from shrinkfold.layout import layout_from_codes
+
+MATERIAL = Material(shrink_ratio=0.94, side_difference=0.0, resin_stiffness=5.0)
+
+
+def coupon(
+    width: float, orientation: str = "up", dual: bool = False, axis: float = 0.0, size: float = 6.0
+) -> Codes:
+    side = "bottom" if orientation == "up" else "top"
+    kind = "cross" if dual else "bars"
+    pattern = Pattern(kind, side, width) if width else Pattern()  # type: ignore[arg-type]
+    ptype = "dual_axis" if dual else "one_axis"
+    return Codes(
+        size, (Patch(0, 0, (size / 2, size / 2), ptype, axis, 0.2, orientation, pattern=pattern),)
+    )  # type: ignore[arg-type]
+
+
+def solve(codes: Codes, material: Material = MATERIAL, h: float = 0.5, iters: int = 3000):  # type: ignore[no-untyped-def]
+    mesh = build_mesh(layout_from_codes(codes), h)
+    solver = ShapeMatchingSolver(build_model(mesh, material))
+    return mesh, solver, solver.solve(State(mesh.vertices), max_iterations=iters)
+
+
+def test_mesh_layers_and_coverage() -> None:
+    mesh = build_mesh(layout_from_codes(coupon(1.0)), 0.5)
+    columns = 12 * 12
+    assert (mesh.kind == FILM).sum() == 2 * columns
+    # three 1 mm bars on 6 mm: 2 cell columns each, 12 rows
+    assert (mesh.kind == RESIN_BOTTOM).sum() == 3 * 2 * 12
+    assert (mesh.kind == RESIN_TOP).sum() == 0
+    assert mesh.vertices[:, 2].min() == pytest.approx(-0.1)
+
+
+def test_element_larger_than_the_smallest_bar_is_refused() -> None:
+    with pytest.raises(
+        ShrinkfoldError, match=r"larger than the 0\.\d+ mm bottom resin feature of patch \(0, 0\)"
+    ):
+        build_mesh(layout_from_codes(coupon(0.5)), 0.75)
+
+
+def test_a_mesh_too_large_for_memory_is_refused_with_a_coarser_edge() -> None:
+    big = Codes(
+        10.0,
+        tuple(Patch(r, c, (10 * c + 5, 10 * r + 5), "flat") for r in range(20) for c in range(20)),
+    )
+    with pytest.raises(ShrinkfoldError, match=r"need about .* GiB.*use --element-mm"):
+        check_memory(layout_from_codes(big), SimSettings(element_mm=0.005))
+
+
+def test_polar_rotations_match_the_svd() -> None:
+    rng = np.random.default_rng(1)
+    M = np.eye(3) * 0.9 + 0.2 * rng.normal(size=(500, 3, 3))
+    M[:5] = rng.normal(size=(5, 3, 3))  # some inverted ones take the SVD path
+    U, _, Vt = np.linalg.svd(M)
+    d = np.linalg.det(U @ Vt)
+    U[:, :, 2] *= d[:, None]
+    assert np.abs(polar_rotations(M) - U @ Vt).max() < 1e-8
+
+
+def test_bare_film_without_side_difference_stays_flat_and_shrinks_by_r() -> None:
+    _, _, result = solve(coupon(0.0), Material(shrink_ratio=0.95, side_difference=0.0))
+    p = result.state.positions
+    assert result.converged
+    assert np.ptp(p[:, 0]) == pytest.approx(0.95 * 6.0, rel=1e-6)
+    assert np.ptp(p[:, 2]) == pytest.approx(0.3 / 0.95**2, rel=1e-6)  # thickens, keeps volume
+
+
+@settings(max_examples=8)
+@given(
+    width=st.sampled_from([0.0, 0.5, 1.0, 1.5]), dual=st.booleans(), stiffness=st.floats(0.5, 20)
+)
+def test_energy_never_rises(width: float, dual: bool, stiffness: float) -> None:
+    _, _, result = solve(coupon(width, dual=dual), Material(0.93, 0.01, stiffness), iters=150)
+    e = np.asarray(result.energy)
+    assert np.all(np.diff(e) <= 1e-12 * max(1.0, e[0]))
+
+
+def test_mirroring_the_pattern_mirrors_the_fold() -> None:
+    mesh_up, _, up = solve(coupon(1.0, "up"))
+    mesh_dn, _, down = solve(coupon(1.0, "down"))
+    mid = 0.15
+    pu = centre_frame(mesh_up, up.state.positions, 3.0)
+    pd = centre_frame(mesh_dn, down.state.positions, 3.0)
+    su = np.isclose(mesh_up.vertices[:, 2], mid)
+    sd = np.isclose(mesh_dn.vertices[:, 2], mid)
+    key_u = np.lexsort((mesh_up.vertices[su, 1], mesh_up.vertices[su, 0]))
+    key_d = np.lexsort((mesh_dn.vertices[sd, 1], mesh_dn.vertices[sd, 0]))
+    zu, zd = pu[su][key_u, 2] - mid, pd[sd][key_d, 2] - mid
+    assert np.ptp(zu) > 0.5  # it folded
+    assert np.abs(zu + zd).max() < 1e-4 * np.ptp(zu) + 1e-6
+    # and up curls toward +z: the edges rise above the centre
+    assert zu.max() > -zu.min()
+
+
+def test_a_quarter_turn_of_the_layout_commutes_with_the_solve() -> None:
+    mesh0, _, r0 = solve(coupon(1.0, axis=0.0))
+    mesh90, _, r90 = solve(coupon(1.0, axis=90.0))
+    a = read_patch(mesh0, r0.state.positions, (3, 3), 6.0, 0.0, False)
+    b = read_patch(mesh90, r90.state.positions, (3, 3), 6.0, 90.0, False)
+    assert a.phi == pytest.approx(b.phi, rel=1e-6)
+    assert r0.energy[-1] == pytest.approx(r90.energy[-1], rel=1e-6)
+
+
+def test_caliper_reads_an_analytic_cylinder() -> None:
+    mesh = build_mesh(layout_from_codes(coupon(0.0, size=10.0)), 0.5)
+    rho = 8.0  # wrap the rest mesh around a cylinder of radius rho about the x axis (axis 0 deg)
+    v = mesh.vertices.copy()
+    y, z = v[:, 1] - 5.0, v[:, 2]
+    r = rho - z  # film bottom on radius rho, centre of curvature on +z: an 'up' cup
+    theta = y / rho
+    folded = np.stack([v[:, 0], r * np.sin(theta), rho - r * np.cos(theta)], axis=1)
+    reading = read_patch(mesh, folded, (5, 5), 10.0, 0.0, False)
+    half = 5.0 / rho
+    depth = rho * (1 - math.cos(half)) + 0.3 * math.cos(half)  # bottom centre to the top rim
+    width = 2 * rho * math.sin(half)  # the bottom face's rim edges
+    assert reading.width_mm == pytest.approx(width, rel=2e-3)
+    assert reading.depth_mm == pytest.approx(depth, rel=5e-3)
