@@ -50,7 +50,7 @@ def _body(name: str, solids: list[bd.Solid]) -> bd.Compound:
 def build_sheet(layout: Layout) -> SheetBodies:
     """The CAD bodies of a layout, in the CONTRACT frame (film z in [0, t])."""
     z0, z1 = layout.z["film"]
-    film = _body("film", prism(layout.pieces, z0, z1 - z0))
+    film = _body("film", prism(layout.film_polygons(), z0, z1 - z0))
     sides: dict[str, bd.Compound | None] = {}
     for side in ("top", "bottom"):
         regions = layout.resin[side]

@@ -87,7 +87,15 @@ class Layout:
 
     @property
     def film_area(self) -> float:
-        return sum(p.area for p in self.pieces)
+        """Area of the film as cut (registration holes removed), mm^2."""
+        return sum(p.area for p in self.film_polygons())
+
+    def film_polygons(self) -> tuple[Polygon, ...]:
+        """The film as cut: the pieces minus the registration holes (48-gons), mm."""
+        if not self.registration:
+            return self.pieces
+        holes = [Polygon(hole_ring(h.x, h.y, h.diameter_mm / 2)) for h in self.registration]
+        return polygons_of(cross_section(self.pieces) - cross_section(holes))
 
     def resin_area(self, side: str) -> float:
         return sum(r.area for r in self.resin[side])
@@ -115,6 +123,16 @@ def ring_area(ring: Array2) -> float:
     """Signed shoelace area of an (n, 2) ring (positive = counter-clockwise), mm^2."""
     x, y = ring[:, 0], ring[:, 1]
     return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
+
+
+#: Segments of a registration hole's polygon in the CAD and the simulation.
+HOLE_SEGMENTS: Final = 48
+
+
+def hole_ring(x: float, y: float, radius: float) -> Array2:
+    """A counter-clockwise regular polygon of ``HOLE_SEGMENTS`` sides inscribed in a circle (mm)."""
+    a = np.linspace(0.0, 2 * math.pi, HOLE_SEGMENTS, endpoint=False)
+    return np.stack([x + radius * np.cos(a), y + radius * np.sin(a)], axis=1)
 
 
 def cross_section(polygons: Iterable[Polygon]) -> mf.CrossSection:

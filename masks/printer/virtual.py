@@ -134,9 +134,10 @@ class Board:
             self.trace.flush()
 
     def ok(self, n: int | None) -> None:
-        self.emit("ok")
+        # logged before it is sent: the host may act on it before this process runs again
         if n is not None:
             self.log("ok", n=n)
+        self.emit("ok")
 
     def resend(self, error: str) -> None:
         self.emit(f"Error:{error}, Last Line: {self.last_n}")
@@ -252,8 +253,8 @@ class Board:
             return
         if fault is not None and fault.kind in ("garbage", "nul"):
             noise = b"\xfe\x81\x13" if fault.kind == "garbage" else b"\x00\x00\x00"
-            self.emit(noise + b"ok\n")
             self.log("ok", n=n)
+            self.emit(noise + b"ok\n")
             return
         if answer:
             self.ok(n)

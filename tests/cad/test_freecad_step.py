@@ -6,6 +6,7 @@ from pathlib import Path
 
 import pytest
 
+from shrinkfold.layout import read_layout
 from tests.freecad_run import run_freecad
 
 pytestmark = pytest.mark.freecad
@@ -49,4 +50,7 @@ def test_step_opens_in_freecad_with_named_bodies(cli, tmp_path: Path) -> None:  
         assert set(bodies) == expected
         assert all(b["valid"] for b in bodies.values())
     film = bodies["film"]
-    assert film["volume"] == pytest.approx(200 * 0.3, rel=1e-6) and film["solids"] == 1
+    cut = read_layout(tmp_path / "two" / "layout.json")
+    assert len(cut.registration) == 3  # the film is cut with its registration holes
+    assert film["volume"] == pytest.approx(cut.film_area * 0.3, rel=1e-6) and film["solids"] == 1
+    assert film["volume"] < 200 * 0.3
