@@ -2,7 +2,8 @@
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.shrinkfold-installed
-DEMO := designs/coupons.py
+DEMO := designs/bowl.py
+DEMO_OUT := build/$(basename $(notdir $(DEMO)))
 
 .PHONY: demo test regen install lint
 
@@ -12,8 +13,9 @@ $(STAMP): scripts/install.sh requirements.lock pyproject.toml
 install: $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/shrinkfold build $(DEMO) -o build/coupons
-	@echo "demo: outputs in build/coupons/ (codes.png, flat.step, film.stl, resin_*.stl, check.json)"
+	scripts/install_workbench.sh
+	$(BIN)/shrinkfold build $(DEMO) -o $(DEMO_OUT)
+	@echo "demo: outputs in $(DEMO_OUT)/ (report.html, codes.png, flat.step, design.scad, film.stl, resin_*.stl, check.json); FreeCAD workbench: Shrinkfold"
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

@@ -6,7 +6,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 
 APT_PACKAGES=(python3 python3-venv python3-dev build-essential pkg-config
-  freecad openscad xvfb xauth libsuitesparse-dev fonts-dejavu-core)
+  freecad openscad xvfb xauth libsuitesparse-dev fonts-dejavu-core chromium imagemagick)
 
 missing=()
 for pkg in "${APT_PACKAGES[@]}"; do

@@ -246,6 +246,9 @@ def build(source: Path | str, options: BuildOptions, progress: Progress = _quiet
         write_codes(codes, tmp / "codes.json")
         write_layout(layout, tmp / "layout.json")
         export_sheet(bodies, tmp, name)
+        from shrinkfold.cad.scad import write_scad
+
+        write_scad(layout, tmp, name)  # design.scad: the same bodies for OpenSCAD
         if "masks" not in options.skip:
             from shrinkfold.masks.stage import write_masks
 
@@ -266,6 +269,11 @@ def build(source: Path | str, options: BuildOptions, progress: Progress = _quiet
             tmp / "provenance.json",
             json.dumps(provenance(source, options, calibration), indent=1) + "\n",
         )
+        if "report" not in options.skip:  # last: it shows the files written above
+            from shrinkfold.report.html import write_report
+
+            progress("report.html")
+            write_report(tmp, name)
     seconds = time.monotonic() - started
     progress(f"done in {seconds:.1f} s")
     return BuildResult(out=out, codes=codes, layout=layout, checks=checks, seconds=seconds)

@@ -83,6 +83,7 @@ class SolveResult:
     grad_norm: list[float]
     seconds: float
     timings: dict[str, float] = field(default_factory=dict)
+    stalled: bool = False
 
 
 def piece_pins(L: sp.spmatrix, rest: Array) -> NDArray[np.int64]:
@@ -200,6 +201,7 @@ class ShapeMatchingSolver:
         anderson: int = 6,
         grad_reference: float | None = None,
         callback: Callable[[int, float, float], None] | None = None,
+        stall_window: int = 200,
     ) -> SolveResult:
         """Minimise E from ``state``.
 
@@ -210,6 +212,9 @@ class ShapeMatchingSolver:
                 ``grad_reference``).
             anderson: history length of Anderson acceleration (0 = plain local/global).
             callback: called as (iteration, energy, gradient norm).
+            stall_window: stop (not converged, ``stalled``) when the energy fell by less than
+                1e-9 of itself over this many iterations: a stall is never reported as
+                convergence.
         """
         t_start = time.perf_counter()
         times = {"local": 0.0, "global": 0.0, "accel": 0.0}
@@ -229,6 +234,7 @@ class ShapeMatchingSolver:
         f_prev: Array | None = None
         g_prev: Array | None = None
         converged = reference == 0.0 or grad0 <= tol * reference
+        stalled = False
         it = 0
         while not converged and it < max_iterations:
             it += 1
@@ -269,6 +275,14 @@ class ShapeMatchingSolver:
             if callback is not None:
                 callback(it, E, grad)
             converged = grad <= tol * reference
+            if (
+                not converged
+                and stall_window
+                and it >= stall_window
+                and energies[-stall_window - 1] - E <= 1e-9 * max(E, 1e-300)
+            ):
+                stalled = True
+                break
         times["factor"] = self.timings["factor"]
         return SolveResult(
             state=State(positions=x, rotations=R),
@@ -278,6 +292,7 @@ class ShapeMatchingSolver:
             grad_norm=grads,
             seconds=time.perf_counter() - t_start,
             timings=times,
+            stalled=stalled,
         )
 
 

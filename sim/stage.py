@@ -177,10 +177,10 @@ def simulate_layout(
         positions = result.state.positions
         total += result.iterations
         frames.append(positions.copy())
-        progress(
-            f"heating {step}/{settings.ramp_steps}: {result.iterations} iterations, "
-            f"{'converged' if result.converged else 'NOT converged'}"
+        status = (
+            "converged" if result.converged else "stalled" if result.stalled else "NOT converged"
         )
+        progress(f"heating {step}/{settings.ramp_steps}: {result.iterations} iterations, {status}")
     assert result is not None
     radius = layout.patch_size_mm / 2
     frames = [centre_frame(mesh, f, radius) for f in frames]
@@ -259,6 +259,7 @@ def run_simulation_stage(
         "target": None,
         "iterations": fold.iterations,
         "converged": bool(fold.result.converged),
+        "stalled": bool(fold.result.stalled),
         "seconds": round(time.monotonic() - started, 3),
         "element_mm": settings.element_mm,
         "material": {

@@ -217,6 +217,63 @@ def _beyond(
     return bad
 
 
+#: Neighbouring one-axis patches whose axes agree within this (deg) share one axis.
+AXIS_SNAP_DEG = 3.0
+#: A shared axis this close (deg) to a grid direction (0 or 90) is put on it: only there do
+#: bars run on into the neighbouring patch (CONTRACT: bars through the whole patch).
+AXIS_GRID_SNAP_DEG = 1.0
+
+
+def _snap_axes(
+    readings: dict[tuple[int, int], tuple[bool, PatchReading | None]],
+) -> dict[tuple[int, int], float]:
+    """One axis per group of edge-neighbouring one-axis patches of the same orientation whose
+    read axes all lie within :data:`AXIS_SNAP_DEG` of the group's mean (mod 180).
+
+    The reading carries a few tenths of a degree of sampling noise; without this a cylinder's
+    collinear bars (which run on into the next patch on purpose) would differ by that noise and
+    count as unintended fusion. A group that spreads wider (a gently turning axis) keeps its
+    readings. A shared axis within :data:`AXIS_GRID_SNAP_DEG` of the grid is put on the grid.
+    """
+    one = {k: rd for k, (_, rd) in readings.items() if rd is not None and rd.type == "one_axis"}
+    parent = {k: k for k in one}
+
+    def find(k: tuple[int, int]) -> tuple[int, int]:
+        while parent[k] != k:
+            parent[k] = parent[parent[k]]
+            k = parent[k]
+        return k
+
+    for (r, c), rd in one.items():
+        for other in ((r + 1, c), (r, c + 1)):
+            od = one.get(other)
+            if (
+                od is not None
+                and od.orientation == rd.orientation
+                and abs(math.remainder(od.axis_deg - rd.axis_deg, 180.0)) <= AXIS_SNAP_DEG
+            ):
+                parent[find(other)] = find((r, c))
+    groups: dict[tuple[int, int], list[tuple[int, int]]] = {}
+    for k in one:
+        groups.setdefault(find(k), []).append(k)
+    out: dict[tuple[int, int], float] = {}
+    for members in groups.values():
+        if len(members) < 2:
+            continue
+        doubled = np.radians([2.0 * one[k].axis_deg for k in members])
+        mean = (
+            math.degrees(math.atan2(np.sin(doubled).mean(), np.cos(doubled).mean())) / 2.0
+        ) % 180.0
+        if all(
+            abs(math.remainder(one[k].axis_deg - mean, 180.0)) <= AXIS_SNAP_DEG for k in members
+        ):
+            for grid in (0.0, 90.0, 180.0):
+                if abs(mean - grid) <= AXIS_GRID_SNAP_DEG:
+                    mean = grid
+            out.update({k: mean % 180.0 for k in members})
+    return out
+
+
 def _codes(
     source: str,
     sampler: Sampler,
@@ -259,16 +316,18 @@ def _codes(
             f"phi {worst.phi:.3f} > {scaled.curve(worst.type).phi_max:.3f}); {advice}"
         )
     patches, final, saddles = [], {}, []
+    snapped = _snap_axes(readings)
     for (r, c), (clipped, rd) in sorted(readings.items()):
         assert rd is not None
         final[(r, c)] = rd
+        axis = snapped.get((r, c), rd.axis_deg)
         patches.append(
             Patch(
                 row=r,
                 col=c,
                 center_mm=grid_center(origin, L, r, c),
                 type=rd.type,
-                axis_deg=round(rd.axis_deg, 6) % (90.0 if rd.type == "dual_axis" else 180.0),
+                axis_deg=round(axis, 6) % (90.0 if rd.type == "dual_axis" else 180.0),
                 phi=rd.phi,
                 orientation=rd.orientation,
                 clipped=clipped,

@@ -39,7 +39,7 @@ def test_step_opens_in_freecad_with_named_bodies(cli, tmp_path: Path) -> None:  
         ' "phi": 0.15, "orientation": "down"}]}'
     )
     for source, expected in (
-        (root / "designs" / "coupons.py", {"film", "resin_bottom"}),
+        (root / "designs" / "coupons.py", {"film", "resin_top", "resin_bottom"}),
         (code_doc, {"film", "resin_top", "resin_bottom"}),
     ):
         out = tmp_path / source.stem

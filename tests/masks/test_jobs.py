@@ -6,6 +6,7 @@ import configparser
 import hashlib
 import io
 import json
+import re
 import zipfile
 from collections.abc import Callable
 from pathlib import Path
@@ -237,7 +238,7 @@ def test_masks_command_refuses_a_too_big_part_and_a_bad_layer_height(
     odd.write_text(text.replace("layer_height_mm = 0.05", "layer_height_mm = 0.03"))
     res = cli("masks", out, "--printer", odd)
     assert res.returncode == 1 and len(res.stderr.strip().splitlines()) == 1
-    assert "does not divide the bottom resin thickness 0.1 mm" in res.stderr
+    assert re.search(r"does not divide the (top|bottom) resin thickness 0\.1 mm", res.stderr)
     assert "use a layer height of 0.025 or 0.03333 mm" in res.stderr
     after = {p.name: p.stat().st_mtime_ns for p in out.rglob("*")}
     assert after == before  # nothing half-written
