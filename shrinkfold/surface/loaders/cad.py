@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from pathlib import Path
 from typing import Any, Final
 
 import numpy as np
@@ -43,3 +45,24 @@ def tessellate_shape(shape: Any, source: str, scale: float = 1.0) -> TriSurface:
         tris.append(t + offset)
         offset += len(p)
     return TriSurface(np.concatenate(verts), np.concatenate(tris), source)
+
+
+def load_cad_file(
+    path: Path, kind: str, reader: Callable[[str], Any], scale: float = 1.0
+) -> TriSurface:
+    """Read a CAD exchange file with ``reader`` (a build123d importer) and tessellate its faces.
+
+    Raises:
+        ShrinkfoldError: missing, empty or unreadable file, or no faces in it.
+    """
+    if not path.is_file():
+        raise ShrinkfoldError(f"{path}: no such file")
+    if path.stat().st_size == 0:
+        raise ShrinkfoldError(f"{path}: empty file")
+    try:
+        shape = reader(str(path))
+    except Exception as exc:  # OCCT reports failures as several exception types
+        raise ShrinkfoldError(
+            f"{path}: cannot read as {kind}: {type(exc).__name__}: {exc}"
+        ) from None
+    return tessellate_shape(shape, str(path), scale=scale)
