@@ -1,6 +1,7 @@
 """shrinkfold.cad: build123d features (film, bars, cross), the sheet assembly, STEP/STL export and
 the manifold3d checks. Importing this package imports OCP (about 2 s): keep it off fast paths."""
 
+from shrinkfold.cad.assembly import sheet_assembly
 from shrinkfold.cad.features import Cross, FilmSheet, ParallelBars, prism
 from shrinkfold.cad.sheet import SheetBodies, build_sheet, export_sheet
 
@@ -12,4 +13,5 @@ __all__ = [
     "build_sheet",
     "export_sheet",
     "prism",
+    "sheet_assembly",
 ]

@@ -88,7 +88,10 @@ def load_source(source: Path, options: BuildOptions) -> tuple[str, Codes]:
         assignments = list(options.assignments)
         if options.patch_size_mm is not None:
             assignments.append(f"patch_size_mm={options.patch_size_mm!r}")
-        design = run_design_script(source, assignments)
+        if _is_cadquery_script(source):  # CONTRACT: a .py without build() is a cqgi script
+            design = _run_cadquery_script(source, assignments)
+        else:
+            design = run_design_script(source, assignments)
         # The same validation as a codes file, so a design cannot build what a file could not.
         return design.name, parse_codes(codes_to_json(design.codes()), f"{source} (its codes)")
     if suffix == ".json":
@@ -112,6 +115,83 @@ def load_source(source: Path, options: BuildOptions) -> tuple[str, Codes]:
         f"{source}: unknown SOURCE kind {suffix or '(no suffix)'!r}; expected a design script "
         f"(.py), a codes file (.json) or a surface ({', '.join(SURFACE_SUFFIXES)})"
     )
+
+
+def _is_cadquery_script(source: Path) -> bool:
+    """True for a ``.py`` SOURCE without a top-level ``build`` (CQ-editor's kind of script)."""
+    import ast
+
+    try:
+        tree = ast.parse(source.read_text(encoding="utf-8"), str(source))
+    except SyntaxError:
+        return False  # run_design_script reports it with file and line
+    return not any(
+        isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef) and node.name == "build"
+        for node in tree.body
+    )
+
+
+def _run_cadquery_script(source: Path, assignments: Sequence[str]) -> Any:
+    """Run a CadQuery script through ``cadquery.cqgi``: its top-level constants are the
+    parameters (``--set``), what it ``show_object``-s (a face, shell or a workplane of them) is
+    the target surface; ``patch_size_mm`` (a parameter or ``--patch-size``, default 10) the
+    patch edge. Returns a :class:`shrinkfold.design.Design`.
+
+    Raises:
+        ShrinkfoldError: a syntax error or an exception in the script (file and line), a bad
+            ``--set``, or nothing / a solid shown.
+    """
+    import traceback
+
+    from cadquery import cqgi
+
+    from shrinkfold.design import Design, Parameter, parse_overrides
+
+    try:
+        model = cqgi.parse(source.read_text(encoding="utf-8"))  # type: ignore[no-untyped-call]
+    except SyntaxError as exc:
+        raise ShrinkfoldError(f"{source} line {exc.lineno}: SyntaxError: {exc.msg}") from None
+    declared = [
+        Parameter(name, type(p.default_value), p.default_value)
+        for name, p in model.metadata.parameters.items()
+        if type(p.default_value) in (bool, int, float, str)
+    ]
+    values = parse_overrides(declared, assignments, str(source))
+    result = model.build(build_parameters=values)
+    if not result.success:
+        failure = result.exception
+        line = None
+        for frame in traceback.extract_tb(getattr(failure, "__traceback__", None)):
+            if frame.filename == cqgi.CQSCRIPT:
+                line = frame.lineno
+        where = f"{source} line {line}" if line else str(source)
+        message = " ".join(str(failure).split())
+        raise ShrinkfoldError(f"{where}: {type(failure).__name__}: {message}")
+    shapes: list[Any] = []
+    for shown in result.results:
+        obj = shown.shape
+        shapes += obj.vals() if hasattr(obj, "vals") else [obj]
+    import build123d as bd
+
+    faces: list[bd.Face] = []
+    for shape in shapes:
+        kind = type(shape).__name__
+        if kind in ("Solid", "CompSolid") or not hasattr(shape, "Faces"):
+            raise ShrinkfoldError(
+                f"{source}: show_object({kind}): show the target surface (a cadquery Face, "
+                f"Shell or a Workplane of faces), not a {kind.lower()}"
+            )
+        faces += [bd.Face(f.wrapped) for f in shape.Faces()]
+    if not faces:
+        raise ShrinkfoldError(
+            f"{source}: defines no build(**params) function, and run as a CadQuery script it "
+            f"showed nothing (a design script returns a shrinkfold.Design from build(); a "
+            f"CadQuery script passes its target surface to show_object())"
+        )
+    env = getattr(result, "env", {}) or {}
+    patch = values.get("patch_size_mm", env.get("patch_size_mm", 10.0))
+    target = faces[0] if len(faces) == 1 else bd.Shell(faces)
+    return Design(name=source.stem, patch_size_mm=float(patch), target=target)
 
 
 def resolve_calibration(codes: Codes, spec: str | None) -> tuple[Calibration, list[Check]]:

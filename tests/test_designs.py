@@ -32,7 +32,8 @@ def test_design_builds_and_matches_golden(cli, tmp_path: Path, script: Path) -> 
 def test_design_docstrings_carry_a_figure() -> None:
     for script in DESIGNS:
         text = script.read_text()
-        assert text.startswith('"""') and "def build(" in text, script
+        # a design script has build(); a CadQuery script (run through cqgi) has show_object()
+        assert text.startswith('"""') and ("def build(" in text or "show_object(" in text), script
 
 
 def test_coupon_sheet_reproduces_table_2() -> None:

@@ -45,7 +45,46 @@ class NewSheetCommand:
         Gui.SendMsgToActiveView("ViewFit")
 
 
+def selected_sheet() -> Any:
+    """The selected ``SelfFoldingSheet`` (or the only one in the document), else None."""
+    from .feature import SelfFoldingSheet
+
+    def is_sheet(o: Any) -> bool:
+        return isinstance(getattr(o, "Proxy", None), SelfFoldingSheet)
+
+    chosen = [o for o in Gui.Selection.getSelection() if is_sheet(o)]
+    if chosen:
+        return chosen[0]
+    doc = App.ActiveDocument
+    sheets = [o for o in doc.Objects if is_sheet(o)] if doc else []
+    return sheets[0] if len(sheets) == 1 else None
+
+
+class SheetPanelCommand:
+    """Open the task panel (codes map, patch edits, Simulate, Export, Print) of a sheet."""
+
+    def GetResources(self) -> dict[str, str]:
+        return {
+            "Pixmap": ICON,
+            "MenuText": "Edit sheet codes, simulate, export, print",
+            "ToolTip": "The task panel of the selected self-folding sheet",
+        }
+
+    def IsActive(self) -> bool:
+        return selected_sheet() is not None
+
+    def Activated(self) -> None:
+        from .panel import open_panel
+
+        obj = selected_sheet()
+        if obj is None:
+            App.Console.PrintError("shrinkfold: error: select a self-folding sheet first\n")
+            return
+        open_panel(obj)
+
+
 def register() -> list[str]:
     """Register the commands; return their names for the toolbar and menu."""
     Gui.addCommand("Shrinkfold_NewSheet", NewSheetCommand())
-    return ["Shrinkfold_NewSheet"]
+    Gui.addCommand("Shrinkfold_SheetPanel", SheetPanelCommand())
+    return ["Shrinkfold_NewSheet", "Shrinkfold_SheetPanel"]

@@ -71,9 +71,17 @@ class SelfFoldingSheet:
         obj.addProperty("App::PropertyStringList", "BodyNames", SHEET_GROUP, "bodies in Shape")
         obj.addProperty("App::PropertyIntegerList", "BodySolids", SHEET_GROUP, "solids per body")
         obj.addProperty("App::PropertyString", "ParameterSpec", SHEET_GROUP, "design parameters")
+        obj.addProperty(
+            "App::PropertyString",
+            "CodeOverrides",
+            SHEET_GROUP,
+            "patch codes edited in the task panel (JSON list of row, col, type, axis_deg, phi, "
+            "orientation)",
+        )
         for name in ("Status", "BuildFolder", "BodyNames", "BodySolids", "ParameterSpec"):
             obj.setEditorMode(name, 1)  # read-only in the property editor
         obj.setEditorMode("ParameterSpec", 2)  # hidden
+        obj.setEditorMode("CodeOverrides", 1)
         obj.DesignFile = design
         self.load_parameters(obj)
 
@@ -104,14 +112,18 @@ class SelfFoldingSheet:
             for p in json.loads(obj.ParameterSpec or "[]")
         ]
 
-    def options(self, obj: Any) -> list[str]:
-        opts = ["--skip", "sim,masks,report"]
+    def overrides(self, obj: Any) -> list[dict[str, Any]]:
+        """The task panel's patch edits (``[]`` for a sheet made before overrides existed)."""
+        return list(json.loads(getattr(obj, "CodeOverrides", "") or "[]"))
+
+    def options(self, obj: Any, skip: str = "sim,masks,report", printer: str = "") -> list[str]:
+        opts = ["--skip", skip]
         if obj.PatchSize > 0:
             opts += ["--patch-size", repr(float(obj.PatchSize))]
         if obj.Calibration:
             opts += ["--calibration", obj.Calibration]
-        if obj.Printer:
-            opts += ["--printer", obj.Printer]
+        if printer or obj.Printer:
+            opts += ["--printer", printer or obj.Printer]
         if obj.AllowFailedChecks:
             opts.append("--allow-failed-checks")
         return opts
@@ -121,7 +133,7 @@ class SelfFoldingSheet:
         """Build the sheet; on failure report the CLI's line and keep the last good shape."""
         try:
             folder, bodies = runner.build(
-                str(obj.DesignFile), self.assignments(obj), self.options(obj)
+                str(obj.DesignFile), self.assignments(obj), self.options(obj), self.overrides(obj)
             )
         except runner.PipelineError as exc:
             obj.Status = str(exc)
@@ -143,6 +155,21 @@ class SelfFoldingSheet:
         )
         if previous and previous != str(folder) and Path(previous).name == "build":
             shutil.rmtree(Path(previous).parent, ignore_errors=True)
+
+    def build_with(self, obj: Any, skip: str, printer: str = "") -> Path:
+        """A further build of the sheet as it stands (overrides included) with other stages,
+        e.g. ``skip="masks,report"`` to simulate; its folder. The shape is not touched.
+
+        Raises:
+            runner.PipelineError: the CLI's one-line error.
+        """
+        folder, _ = runner.build(
+            str(obj.DesignFile),
+            self.assignments(obj),
+            self.options(obj, skip, printer),
+            self.overrides(obj),
+        )
+        return folder
 
     def onDocumentRestored(self, obj: Any) -> None:
         obj.Proxy = self
@@ -185,6 +212,21 @@ class ViewProviderSheet:
             start += count
         if len(colors) == len(obj.Shape.Faces):
             obj.ViewObject.DiffuseColor = colors
+
+    def setEdit(self, vobj: Any, mode: int = 0) -> bool:
+        """Double-click (or Edit): the task panel."""
+        if mode != 0:
+            return False
+        from .panel import open_panel
+
+        open_panel(vobj.Object)
+        return True
+
+    def unsetEdit(self, vobj: Any, mode: int = 0) -> bool:
+        import FreeCADGui as Gui
+
+        Gui.Control.closeDialog()
+        return True
 
     def getIcon(self) -> str:
         return str(Path(__file__).with_name("resources") / "icons" / "shrinkfold.svg")

@@ -79,18 +79,52 @@ class BuiltBody:
     solids: int
 
 
-def build(design: str, assignments: list[str], options: list[str]) -> tuple[Path, list[BuiltBody]]:
+def build(
+    design: str,
+    assignments: list[str],
+    options: list[str],
+    overrides: list[dict[str, Any]] | None = None,
+) -> tuple[Path, list[BuiltBody]]:
     """``shrinkfold build`` of ``design`` into a fresh temporary folder; its bodies.
 
-    ``assignments`` are ``NAME=VALUE`` strings (``--set``), ``options`` further CLI flags.
+    ``assignments`` are ``NAME=VALUE`` strings (``--set``), ``options`` further CLI flags,
+    ``overrides`` patch codes that replace the design's (the task panel's edits).
 
     Raises:
         PipelineError: the CLI's one-line error.
     """
     out = Path(tempfile.mkdtemp(prefix="shrinkfold-fc-")) / "build"
     args = ["build", design, str(out)]
+    if overrides:
+        edits = out.parent / "overrides.json"
+        edits.write_text(json.dumps(overrides, indent=1))
+        args += ["--overrides", str(edits)]
     for item in assignments:
         args += ["--set", item]
     _run(args + options)
     bodies = json.loads((out / "bodies.json").read_text())
     return out, [BuiltBody(**b) for b in bodies]
+
+
+def shrinkfold_command(*args: str) -> list[str]:
+    """The argv of ``shrinkfold ARGS...`` in the project's Python (for long runs: ``print``)."""
+    return [project_python(), "-m", "shrinkfold", *args]
+
+
+def popen(argv: list[str]) -> subprocess.Popen[str]:
+    """Start ``argv`` (from :func:`shrinkfold_command`) in the repository, stderr captured."""
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME")}
+    return subprocess.Popen(
+        argv,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+        errors="replace",
+        cwd=str(REPO),
+        env=env,
+    )
+
+
+def one_line(stderr: str, code: int) -> str:
+    """The CLI's ``shrinkfold: error: ...`` line of a failed run (or a stand-in)."""
+    return _one_line(stderr, code)
