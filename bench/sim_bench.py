@@ -56,6 +56,9 @@ def main() -> int:
     parser.add_argument("--size-mm", type=float, default=20.0)
     parser.add_argument("--element-mm", type=float, default=0.5)
     parser.add_argument("--max-iterations", type=int, default=5000)
+    parser.add_argument(
+        "--method", choices=["lbfgs", "anderson"], default=None, help="default: the solver's"
+    )
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
     started = time.perf_counter()
@@ -65,7 +68,10 @@ def main() -> int:
     model = build_model(mesh, material_from_calibration(cal))
     solver = ShapeMatchingSolver(model)
     factor_s = solver.timings["factor"]
-    result = solver.solve(State(mesh.vertices), max_iterations=args.max_iterations, tol=1e-6)
+    method = {} if args.method is None else {"method": args.method}
+    result = solver.solve(
+        State(mesh.vertices), max_iterations=args.max_iterations, tol=1e-6, **method
+    )
     total = time.perf_counter() - started
     z = result.state.positions[:, 2]
     film = mesh.hexes[mesh.kind == 0].reshape(-1)
@@ -84,6 +90,7 @@ def main() -> int:
         "z_span_mm": round(float(np.ptp(z[film])), 3),
         "split_s": {k: round(v, 3) for k, v in result.timings.items()},
         "backend": solver.factor.backend,
+        "method": args.method or "default",
     }
     if not args.json:
         for k, v in figures.items():

@@ -1,4 +1,4 @@
-"""Shape-matching solver (paper Eq. 1-2) with Anderson acceleration.
+"""Shape-matching solver (paper Eq. 1-2): L-BFGS (default) or Anderson acceleration.
 
 E(V) = sum_i w_i || N V_i - N V'_i ||^2, N = I_8 - 1/8, where V'_i is element i's target shape
 rotated onto it (the projection). Local step: the best-fit rotation of every element at once
@@ -6,9 +6,18 @@ rotated onto it (the projection). Local step: the best-fit rotation of every ele
 factorised once (CHOLMOD with a fill-reducing ordering, scipy's SuperLU as the fallback).
 
 Plain local/global iteration barely folds a thin film (bending is the softest mode), so Anderson
-acceleration of the fixed-point map x -> global(local(x)) is the core; a step is accepted only if
+acceleration of the fixed-point map x -> global(local(x)) was the core; a step is accepted only if
 it lowers the energy, else the plain step (which never raises it) is taken and the history reset.
 Convergence: the gradient norm ||L x - b(R(x))|| below ``tol`` times its initial value.
+
+``method="lbfgs"`` (the default) instead minimises E(x) = min_R E(x, R) by L-BFGS with the
+prefactored L as the initial inverse-Hessian approximation (Liu, Bouaziz and Kavan 2017,
+"Quasi-Newton methods for real-time simulation of hyperelastic materials"): the two-loop recursion
+applies L^-1 with one CHOLMOD solve, and an Armijo backtracking line search on E (one local step
+per trial) keeps the energy monotone. On connected 25-50 mm parts, where Anderson plateaus near
+1e-4 of the initial gradient (soft bending modes), it converges in a fraction of the iterations.
+With an empty history the direction is exactly the local/global step, which never raises E, so
+it is also the fallback when a quasi-Newton direction fails.
 """
 
 from __future__ import annotations
@@ -16,7 +25,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import scipy.sparse as sp
@@ -24,6 +33,12 @@ from numpy.typing import NDArray
 from shrinkfold.sim.model import Model
 
 Array = NDArray[np.float64]
+
+Method = Literal["anderson", "lbfgs"]
+
+#: Armijo sufficient-decrease constant and the most halvings of the step per iteration.
+ARMIJO_C = 1e-4
+MAX_BACKTRACKS = 12
 
 #: The 8x8 centring matrix N of Eq. 1.
 N8 = np.eye(8) - np.full((8, 8), 1.0 / 8.0)
@@ -98,6 +113,13 @@ def piece_pins(L: sp.spmatrix, rest: Array) -> NDArray[np.int64]:
         centre = rest[members, :2].mean(axis=0)
         pins.append(int(low[np.argmin(np.linalg.norm(rest[low, :2] - centre, axis=1))]))
     return np.asarray(pins, dtype=np.int64)
+
+
+def _dot(a: Array, b: Array) -> float:
+    """Euclidean inner product of two same-shape arrays. einsum, not BLAS: OpenBLAS's threaded
+    level-1 kernels (and np.vdot on CHOLMOD's Fortran-ordered output) cost milliseconds on a
+    loaded machine, einsum microseconds."""
+    return float(np.einsum("ij,ij->", a, b))
 
 
 class _Factor:
@@ -191,6 +213,12 @@ class ShapeMatchingSolver:
     def gradient_norm(self, positions: Array, rotations: Array) -> float:
         return float(np.linalg.norm(self.L @ positions - self.rhs(rotations)))
 
+    def energy(self, positions: Array) -> tuple[Array, float]:
+        """:meth:`local` plus the pins' term: the E whose gradient is 2 (L x - b(R(x)))."""
+        R, E = self.local(positions)
+        d = positions[self.pins] - self.pin_position
+        return R, E + self.pin_weight * float(np.einsum("ki,ki->", d, d))
+
     # -- iteration -------------------------------------------------------------------------
 
     def solve(
@@ -202,6 +230,8 @@ class ShapeMatchingSolver:
         grad_reference: float | None = None,
         callback: Callable[[int, float, float], None] | None = None,
         stall_window: int = 200,
+        method: Method = "lbfgs",
+        history: int = 8,
     ) -> SolveResult:
         """Minimise E from ``state``.
 
@@ -215,7 +245,16 @@ class ShapeMatchingSolver:
             stall_window: stop (not converged, ``stalled``) when the energy fell by less than
                 1e-9 of itself over this many iterations: a stall is never reported as
                 convergence.
+            method: ``"lbfgs"`` (L-BFGS with H0 = L^-1 and an Armijo line search) or
+                ``"anderson"`` (Anderson-accelerated local/global iteration).
+            history: L-BFGS history length (correction pairs kept; 0 = plain local/global).
         """
+        if method == "lbfgs":
+            return self._solve_lbfgs(
+                state, max_iterations, tol, history, grad_reference, callback, stall_window
+            )
+        if method != "anderson":
+            raise ValueError(f"unknown method {method!r}")
         t_start = time.perf_counter()
         times = {"local": 0.0, "global": 0.0, "accel": 0.0}
         x = state.positions.astype(np.float64).copy()
@@ -270,6 +309,133 @@ class ShapeMatchingSolver:
             g = self.factor(self.rhs(R))
             times["global"] += time.perf_counter() - t
             grad = float(np.linalg.norm(self.L @ (x - g)))
+            energies.append(E)
+            grads.append(grad)
+            if callback is not None:
+                callback(it, E, grad)
+            converged = grad <= tol * reference
+            if (
+                not converged
+                and stall_window
+                and it >= stall_window
+                and energies[-stall_window - 1] - E <= 1e-9 * max(E, 1e-300)
+            ):
+                stalled = True
+                break
+        times["factor"] = self.timings["factor"]
+        return SolveResult(
+            state=State(positions=x, rotations=R),
+            iterations=it,
+            converged=converged,
+            energy=energies,
+            grad_norm=grads,
+            seconds=time.perf_counter() - t_start,
+            timings=times,
+            stalled=stalled,
+        )
+
+    def _solve_lbfgs(
+        self,
+        state: State,
+        max_iterations: int,
+        tol: float,
+        history: int,
+        grad_reference: float | None,
+        callback: Callable[[int, float, float], None] | None,
+        stall_window: int,
+    ) -> SolveResult:
+        """L-BFGS on E(x) = min_R E(x, R), H0 = L^-1 (see the module docstring).
+
+        The working gradient is G = L x - b(R(x)) = grad E / 2, so H0 G is one CHOLMOD solve and
+        the first direction -L^-1 G = L^-1 b - x is the local/global step. Every accepted step
+        satisfies Armijo's condition, so the recorded energy never rises.
+        """
+        t_start = time.perf_counter()
+        times = {"local": 0.0, "global": 0.0, "accel": 0.0}
+        x = state.positions.astype(np.float64).copy()
+        t = time.perf_counter()
+        R, E = self.energy(x)
+        times["local"] += time.perf_counter() - t
+        t = time.perf_counter()
+        G = self.L @ x - self.rhs(R)
+        times["global"] += time.perf_counter() - t
+        grad0 = float(np.sqrt(_dot(G, G)))
+        reference = grad_reference if grad_reference is not None else grad0
+        energies, grads = [E], [grad0]
+        S: list[Array] = []  # s_k = x_{k+1} - x_k
+        Y: list[Array] = []  # y_k = G_{k+1} - G_k
+        rho: list[float] = []
+        converged = reference == 0.0 or grad0 <= tol * reference
+        stalled = False
+        it = 0
+        while not converged and it < max_iterations:
+            # two-loop recursion: d = -H G with H0 = L^-1
+            t = time.perf_counter()
+            q = G.copy()
+            alphas = []
+            for s_k, y_k, r_k in zip(reversed(S), reversed(Y), reversed(rho), strict=True):
+                a = r_k * _dot(s_k, q)
+                q -= a * y_k
+                alphas.append(a)
+            times["accel"] += time.perf_counter() - t
+            t = time.perf_counter()
+            d = np.ascontiguousarray(self.factor(q))
+            times["global"] += time.perf_counter() - t
+            t = time.perf_counter()
+            for s_k, y_k, r_k, a in zip(S, Y, rho, reversed(alphas), strict=True):
+                d += (a - r_k * _dot(y_k, d)) * s_k
+            d = -d
+            slope = 2.0 * _dot(G, d)  # directional derivative of E
+            times["accel"] += time.perf_counter() - t
+            accepted = False
+            for attempt in range(2):
+                if attempt == 1 or slope >= 0.0:  # fall back to the local/global direction
+                    if not S and attempt == 1:
+                        break  # it was already the local/global direction
+                    S.clear()
+                    Y.clear()
+                    rho.clear()
+                    t = time.perf_counter()
+                    d = -np.ascontiguousarray(self.factor(G))
+                    times["global"] += time.perf_counter() - t
+                    slope = 2.0 * _dot(G, d)
+                plain = not S
+                step = 1.0
+                for _ in range(MAX_BACKTRACKS):
+                    t = time.perf_counter()
+                    x_t = x + step * d
+                    R_t, E_t = self.energy(x_t)
+                    times["local"] += time.perf_counter() - t
+                    # the local/global step never raises E: at the rounding level accept
+                    # "not higher" rather than stall on an unmeasurable decrease
+                    if E_t <= E + ARMIJO_C * step * slope or (plain and step == 1.0 and E_t <= E):
+                        accepted = True
+                        break
+                    step *= 0.5
+                if accepted or slope >= 0.0:
+                    break
+            if not accepted:
+                stalled = True  # no direction lowers E measurably: not converged
+                break
+            it += 1
+            t = time.perf_counter()
+            G_t = self.L @ x_t - self.rhs(R_t)
+            times["global"] += time.perf_counter() - t
+            t = time.perf_counter()
+            s_k = x_t - x
+            y_k = G_t - G
+            sy = _dot(s_k, y_k)
+            if history > 0 and sy > 1e-10 * np.sqrt(_dot(s_k, s_k) * _dot(y_k, y_k)):
+                S.append(s_k)
+                Y.append(y_k)
+                rho.append(1.0 / sy)
+                if len(S) > history:
+                    S.pop(0)
+                    Y.pop(0)
+                    rho.pop(0)
+            x, R, E, G = x_t, R_t, E_t, G_t
+            times["accel"] += time.perf_counter() - t
+            grad = float(np.sqrt(_dot(G, G)))
             energies.append(E)
             grads.append(grad)
             if callback is not None:

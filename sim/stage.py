@@ -29,7 +29,7 @@ from shrinkfold.sim.output import (
     screen_bounds,
     write_ply,
 )
-from shrinkfold.sim.solver import ShapeMatchingSolver, SolveResult, State
+from shrinkfold.sim.solver import Method, ShapeMatchingSolver, SolveResult, State
 
 from shrinkfold.calibration import Calibration
 from shrinkfold.codes import Codes
@@ -53,6 +53,9 @@ class SimSettings:
     ramp_tol: float = 1e-2
     max_iterations: int = 1500
     tol: float = 1e-6
+    #: "lbfgs" (L-BFGS, H0 = L^-1, the default) or "anderson" (Anderson-accelerated local/global)
+    method: Method = "lbfgs"
+    history: int = 8
     anderson: int = 6
 
 
@@ -173,6 +176,8 @@ def simulate_layout(
             tol=settings.tol if last else settings.ramp_tol,
             anderson=settings.anderson,
             grad_reference=reference,
+            method=settings.method,
+            history=settings.history,
         )
         positions = result.state.positions
         total += result.iterations

@@ -33,10 +33,18 @@ def coupon(
     )  # type: ignore[arg-type]
 
 
-def solve(codes: Codes, material: Material = MATERIAL, h: float = 0.5, iters: int = 3000):  # type: ignore[no-untyped-def]
+def solve(  # type: ignore[no-untyped-def]
+    codes: Codes,
+    material: Material = MATERIAL,
+    h: float = 0.5,
+    iters: int = 3000,
+    method: str | None = None,
+):
     mesh = build_mesh(layout_from_codes(codes), h)
     solver = ShapeMatchingSolver(build_model(mesh, material))
-    return mesh, solver, solver.solve(State(mesh.vertices), max_iterations=iters)
+    kwargs = {} if method is None else {"method": method}
+    result = solver.solve(State(mesh.vertices), max_iterations=iters, **kwargs)  # type: ignore[arg-type]
+    return mesh, solver, result
 
 
 def test_mesh_layers_and_coverage() -> None:
@@ -83,14 +91,44 @@ def test_bare_film_without_side_difference_stays_flat_and_shrinks_by_r() -> None
     assert np.ptp(p[:, 2]) == pytest.approx(0.3 / 0.95**2, rel=1e-6)  # thickens, keeps volume
 
 
+@pytest.mark.parametrize("method", ["anderson", "lbfgs"])
 @settings(max_examples=8)
 @given(
     width=st.sampled_from([0.0, 0.5, 1.0, 1.5]), dual=st.booleans(), stiffness=st.floats(0.5, 20)
 )
-def test_energy_never_rises(width: float, dual: bool, stiffness: float) -> None:
-    _, _, result = solve(coupon(width, dual=dual), Material(0.93, 0.01, stiffness), iters=150)
+def test_energy_never_rises(width: float, dual: bool, stiffness: float, method: str) -> None:
+    _, _, result = solve(
+        coupon(width, dual=dual), Material(0.93, 0.01, stiffness), iters=150, method=method
+    )
     e = np.asarray(result.energy)
     assert np.all(np.diff(e) <= 1e-12 * max(1.0, e[0]))
+    assert len(e) == len(result.grad_norm) == result.iterations + 1
+
+
+def test_lbfgs_and_anderson_reach_the_same_fold() -> None:
+    codes = coupon(1.0)
+    _, solver, lbfgs = solve(codes, method="lbfgs")
+    _, _, anderson = solve(codes, method="anderson")
+    assert lbfgs.converged and anderson.converged and not lbfgs.stalled
+    assert lbfgs.grad_norm[-1] <= 1e-6 * lbfgs.grad_norm[0]
+    # the reported gradient is the true one at the returned state
+    state = lbfgs.state
+    assert state.rotations is not None
+    assert solver.gradient_norm(state.positions, state.rotations) == pytest.approx(
+        lbfgs.grad_norm[-1], rel=1e-6
+    )
+    assert lbfgs.energy[-1] == pytest.approx(anderson.energy[-1], rel=1e-6)
+    assert np.abs(lbfgs.state.positions - anderson.state.positions).max() < 1e-3
+    assert set(lbfgs.timings) == {"local", "global", "accel", "factor"}
+
+
+def test_a_solve_that_cannot_converge_is_not_reported_converged() -> None:
+    mesh = build_mesh(layout_from_codes(coupon(1.0)), 0.5)
+    solver = ShapeMatchingSolver(build_model(mesh, MATERIAL))
+    result = solver.solve(State(mesh.vertices), max_iterations=3, tol=1e-30, method="lbfgs")
+    assert not result.converged and result.iterations == 3
+    with pytest.raises(ValueError, match="unknown method"):
+        solver.solve(State(mesh.vertices), method="newton")  # type: ignore[arg-type]
 
 
 def test_mirroring_the_pattern_mirrors_the_fold() -> None:
