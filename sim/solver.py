@@ -122,6 +122,13 @@ def _dot(a: Array, b: Array) -> float:
     return float(np.einsum("ij,ij->", a, b))
 
 
+def _is_stalled(energies: list[float], window: int) -> bool:
+    """The energy fell by less than 1e-9 of itself over the last ``window`` iterations."""
+    if not window or len(energies) <= window:
+        return False
+    return energies[-window - 1] - energies[-1] <= 1e-9 * max(energies[-1], 1e-300)
+
+
 class _Factor:
     """A prefactorised SPD matrix: CHOLMOD if scikit-sparse is installed, else SuperLU."""
 
@@ -314,12 +321,7 @@ class ShapeMatchingSolver:
             if callback is not None:
                 callback(it, E, grad)
             converged = grad <= tol * reference
-            if (
-                not converged
-                and stall_window
-                and it >= stall_window
-                and energies[-stall_window - 1] - E <= 1e-9 * max(E, 1e-300)
-            ):
+            if not converged and _is_stalled(energies, stall_window):
                 stalled = True
                 break
         times["factor"] = self.timings["factor"]
@@ -441,12 +443,7 @@ class ShapeMatchingSolver:
             if callback is not None:
                 callback(it, E, grad)
             converged = grad <= tol * reference
-            if (
-                not converged
-                and stall_window
-                and it >= stall_window
-                and energies[-stall_window - 1] - E <= 1e-9 * max(E, 1e-300)
-            ):
+            if not converged and _is_stalled(energies, stall_window):
                 stalled = True
                 break
         times["factor"] = self.timings["factor"]
