@@ -78,10 +78,14 @@ def test_sheet_assembly_has_coloured_bodies() -> None:
     import cadquery as cq
     from shrinkfold.cad import sheet_assembly
 
-    from shrinkfold.codes import read_codes
+    from shrinkfold.calibration import assign_patterns, load_calibration
+    from shrinkfold.design import run_design_script
     from shrinkfold.layout import layout_from_codes
 
-    codes = read_codes(ROOT / "outputs" / "coupons" / "codes.json")
+    # built here, not read from outputs/ (which only `make regen` writes)
+    codes = assign_patterns(
+        run_design_script(ROOT / "designs" / "coupons.py").codes(), load_calibration()
+    )
     assembly = sheet_assembly(layout_from_codes(codes), name="coupons")
     assert isinstance(assembly, cq.Assembly) and assembly.name == "coupons"
     children = {c.name: c for c in assembly.children}
