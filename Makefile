@@ -24,6 +24,7 @@ lint: $(STAMP)
 
 test: $(STAMP) lint
 	$(BIN)/pytest -q
+	$(BIN)/python -m shrinkfold.regen
 
 regen: $(STAMP)
 	$(BIN)/python -m shrinkfold.regen $(if $(UPDATE),--update)

@@ -46,6 +46,29 @@ def step_summary(step: Path) -> dict[str, Any]:
     return out
 
 
+def mask_summary(out: Path) -> dict[str, Any]:
+    """Per side and layer: cured pixel count (sum of grey / 255, rounded) and the PNG's sha256."""
+    import hashlib
+
+    import numpy as np
+    from PIL import Image
+
+    sides: dict[str, Any] = {}
+    for folder in sorted((out / "masks").glob("*")) if (out / "masks").is_dir() else []:
+        layers = []
+        for png in sorted(folder.glob("*.png")):
+            data = png.read_bytes()
+            grey = np.asarray(Image.open(png), dtype=np.float64)
+            layers.append(
+                {
+                    "pixels": round(float(grey.sum()) / 255.0, 1),
+                    "sha256": hashlib.sha256(data).hexdigest()[:16],
+                }
+            )
+        sides[folder.name] = layers
+    return sides
+
+
 def build_summary(out: Path) -> dict[str, Any]:
     """The golden summary of a build folder."""
     codes = json.loads((out / "codes.json").read_text())
@@ -62,6 +85,7 @@ def build_summary(out: Path) -> dict[str, Any]:
             side: len({tuple(r["patch"]) for r in v}) for side, v in layout["resin"].items()
         },
         "step": step_summary(out / "flat.step"),
+        "masks": mask_summary(out),
         "check": {
             "ok": check["ok"],
             "failed": sorted(
