@@ -324,15 +324,29 @@ class ShapeMatchingSolver:
             if not converged and _is_stalled(energies, stall_window):
                 stalled = True
                 break
-        times["factor"] = self.timings["factor"]
+        return self._result(x, R, it, converged, stalled, energies, grads, t_start, times)
+
+    def _result(
+        self,
+        x: Array,
+        R: Array,
+        iterations: int,
+        converged: bool,
+        stalled: bool,
+        energies: list[float],
+        grads: list[float],
+        t_start: float,
+        times: dict[str, float],
+    ) -> SolveResult:
+        """The SolveResult of either method, with the one-off factorisation time added."""
         return SolveResult(
             state=State(positions=x, rotations=R),
-            iterations=it,
+            iterations=iterations,
             converged=converged,
             energy=energies,
             grad_norm=grads,
             seconds=time.perf_counter() - t_start,
-            timings=times,
+            timings={**times, "factor": self.timings["factor"]},
             stalled=stalled,
         )
 
@@ -446,17 +460,7 @@ class ShapeMatchingSolver:
             if not converged and _is_stalled(energies, stall_window):
                 stalled = True
                 break
-        times["factor"] = self.timings["factor"]
-        return SolveResult(
-            state=State(positions=x, rotations=R),
-            iterations=it,
-            converged=converged,
-            energy=energies,
-            grad_norm=grads,
-            seconds=time.perf_counter() - t_start,
-            timings=times,
-            stalled=stalled,
-        )
+        return self._result(x, R, it, converged, stalled, energies, grads, t_start, times)
 
 
 def solve_model(model: Model, positions: Array | None = None, **kwargs: Any) -> SolveResult:
