@@ -64,7 +64,7 @@ def main() -> int:
     started = time.perf_counter()
     cal = load_calibration()
     layout = layout_from_codes(benchmark_codes(args.size_mm))
-    mesh = build_mesh(layout, args.element_mm)
+    mesh = build_mesh(layout, args.element_mm, coverage="centre")  # CONTRACT benchmark rule
     model = build_model(mesh, material_from_calibration(cal))
     solver = ShapeMatchingSolver(model)
     factor_s = solver.timings["factor"]

@@ -1,4 +1,5 @@
-"""Parametric build123d parts of a self-folding sheet: the film, a patch's bars, a patch's cross.
+"""Parametric build123d parts of a self-folding sheet: the film and each pattern family of a patch
+(solid or dashed bars, a cross, an island array; docs/patterns.md).
 
 Each part is built from the same polygon functions the 2D layout uses
 (:func:`shrinkfold.layout.pattern_local`), so a feature placed at a patch and the layout's resin
@@ -15,7 +16,7 @@ import build123d as bd
 import manifold3d as mf
 import numpy as np
 
-from shrinkfold.codes import Pattern
+from shrinkfold.codes import Pattern, validate_pattern
 from shrinkfold.errors import ShrinkfoldError
 from shrinkfold.layout import Polygon, frame_to_world, pattern_local, polygons_of
 
@@ -38,7 +39,7 @@ def prism(polygons: Sequence[Polygon], z0: float, thickness: float) -> list[bd.S
 def _pattern_part(
     pattern: Pattern, patch_size: float, axis_deg: float, thickness: float
 ) -> bd.Part:
-    rings = frame_to_world(pattern_local(pattern, patch_size), (0.0, 0.0), axis_deg)
+    rings = frame_to_world(pattern_local(pattern, patch_size, axis_deg), (0.0, 0.0), axis_deg)
     cs = mf.CrossSection([np.ascontiguousarray(r) for r in rings], mf.FillRule.NonZero)
     cs = cs ^ mf.CrossSection.square((patch_size, patch_size), center=True)
     return bd.Part(bd.Compound(prism(polygons_of(cs), 0.0, thickness)).wrapped)
@@ -131,3 +132,101 @@ class Cross(bd.BasePartObject):
         pattern = Pattern("cross", "top", bar_width, arm_length_mm=arm_length)
         part = _pattern_part(pattern, patch_size, axis_deg, thickness)
         super().__init__(part=part, rotation=rotation, align=align, mode=mode)
+
+
+class DashedBars(bd.BasePartObject):
+    """A one-axis patch's dashed bars: ``count`` bars perpendicular to the axis, each cut into
+    dashes of ``dash`` separated by ``gap``, a dash at the patch centre.
+
+    Only whole dashes are kept: those within ``length`` (at most L - 1 mm) and wholly inside the
+    L x L square (docs/patterns.md), so no dash is cut into a sliver.
+
+    Args:
+        patch_size: patch edge L in mm.
+        bar_width: bar width in mm.
+        dash: dash length along the bar in mm (>= 0.5).
+        gap: gap between dashes in mm (>= 0.5).
+        axis_deg: folding axis, degrees from +x. Defaults to 0.
+        count: number of bars, 1-3. Defaults to 3.
+        thickness: resin layer thickness in mm. Defaults to 0.1.
+        length: the bars' length in mm. Defaults to None (L - 1 mm).
+        rotation: angles to rotate about the axes. Defaults to (0, 0, 0).
+        align: align min, center, or max of the part. Defaults to None.
+        mode: combine mode. Defaults to Mode.ADD.
+
+    Raises:
+        ShrinkfoldError: parameters outside the family's rules (the reader's message).
+    """
+
+    def __init__(
+        self,
+        patch_size: float,
+        bar_width: float,
+        dash: float,
+        gap: float,
+        axis_deg: float = 0.0,
+        count: int = 3,
+        thickness: float = 0.1,
+        length: float | None = None,
+        rotation: bd.RotationLike = (0, 0, 0),
+        align: bd.Align | tuple[bd.Align, bd.Align, bd.Align] | None = None,
+        mode: bd.Mode = bd.Mode.ADD,
+    ):
+        pattern = Pattern(
+            "bars",
+            "top",
+            bar_width,
+            count=count,
+            length_mm=length,
+            params={"dash_mm": dash, "gap_mm": gap},
+        )
+        _validated(pattern, patch_size)
+        part = _pattern_part(pattern, patch_size, axis_deg, thickness)
+        super().__init__(part=part, rotation=rotation, align=align, mode=mode)
+
+
+class IslandArray(bd.BasePartObject):
+    """A dual-axis patch's island array: square islands of edge ``edge`` on a square grid of
+    ``pitch``, one at the patch centre, the grid square to the patch (it does not turn with the
+    axis: the array is isotropic).
+
+    Args:
+        patch_size: patch edge L in mm.
+        edge: island edge in mm.
+        pitch: grid pitch (centre to centre) in mm; at least ``edge`` + 0.5.
+        count: islands per row, odd. Defaults to None (as many as fit within L - 1 mm).
+        thickness: resin layer thickness in mm. Defaults to 0.1.
+        rotation: angles to rotate about the axes. Defaults to (0, 0, 0).
+        align: align min, center, or max of the part. Defaults to None.
+        mode: combine mode. Defaults to Mode.ADD.
+
+    Raises:
+        ShrinkfoldError: parameters outside the family's rules (the reader's message).
+    """
+
+    def __init__(
+        self,
+        patch_size: float,
+        edge: float,
+        pitch: float,
+        count: int | None = None,
+        thickness: float = 0.1,
+        rotation: bd.RotationLike = (0, 0, 0),
+        align: bd.Align | tuple[bd.Align, bd.Align, bd.Align] | None = None,
+        mode: bd.Mode = bd.Mode.ADD,
+    ):
+        params: dict[str, float | int] = {"pitch_mm": pitch}
+        if count is not None:
+            params["count"] = count
+        pattern = Pattern("dots", "top", edge, params=params)
+        _validated(pattern, patch_size)
+        part = _pattern_part(pattern, patch_size, 0.0, thickness)
+        super().__init__(part=part, rotation=rotation, align=align, mode=mode)
+
+
+def _validated(pattern: Pattern, patch_size: float) -> None:
+    """The family rules of :func:`shrinkfold.codes.validate_pattern`, as a one-line error."""
+    try:
+        validate_pattern(pattern, patch_size)
+    except ValueError as exc:
+        raise ShrinkfoldError(f"CAD {pattern.kind}: {exc}") from None

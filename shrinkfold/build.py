@@ -42,6 +42,7 @@ class BuildOptions:
     allow_failed_checks: bool = False
     units: str = "mm"
     element_mm: float | None = None
+    optimize: bool = False
     argv: Sequence[str] = field(default_factory=lambda: list(sys.argv))
 
 
@@ -250,6 +251,28 @@ def _simulate(
     ]
 
 
+def _optimize(
+    source: Path, codes: Codes, calibration: Calibration, options: BuildOptions, progress: Progress
+) -> tuple[Codes, Any]:
+    """``--optimize``: the closed loop on the whole part against the mapped target surface."""
+    if "sim" in options.skip:
+        raise ShrinkfoldError("--optimize needs the fold simulation: drop 'sim' from --skip")
+    from shrinkfold.surface.mapper import current
+
+    mapping = current()
+    if mapping is None:
+        raise ShrinkfoldError(
+            f"--optimize: {source} gives no target surface (a codes-only source); "
+            f"optimisation needs a surface to fold toward"
+        )
+    from shrinkfold.sim.optimize import OptimizeSettings, optimize
+
+    settings = OptimizeSettings(element_mm=options.element_mm or OptimizeSettings.element_mm)
+    target = (mapping.surface.vertices, mapping.surface.faces)
+    result = optimize(codes, calibration, target, settings, progress)
+    return result.codes, result
+
+
 def provenance(source: Path, options: BuildOptions, calibration: Calibration) -> dict[str, Any]:
     def version(pkg: str) -> str | None:
         try:
@@ -299,6 +322,9 @@ def build(source: Path | str, options: BuildOptions, progress: Progress = _quiet
     out = Path(options.out) if options.out else Path("build") / name
     calibration, checks = resolve_calibration(codes, options.calibration)
     codes = assign_patterns(codes, calibration, str(source))
+    optimized = None
+    if options.optimize:
+        codes, optimized = _optimize(source, codes, calibration, options, progress)
     profile = load_profile(options.printer)
     progress(f"layout: {len(codes.patches)} patches of {codes.patch_size_mm:g} mm")
     layout = layout_from_codes(codes)
@@ -338,6 +364,10 @@ def build(source: Path | str, options: BuildOptions, progress: Progress = _quiet
         write_surface_outputs(tmp)  # target.ply, distortion.png (surface targets only)
         if "sim" not in options.skip:
             checks += _simulate(tmp, codes, layout, calibration, options, progress, name)
+        if optimized is not None:
+            from shrinkfold.sim.optimize import write_optimization
+
+            checks += write_optimization(tmp, optimized, name)
         atomic_write_text(tmp / "check.json", json.dumps(summary(checks), indent=1) + "\n")
         atomic_write_text(tmp / "calibration.toml", calibration.text)
         from shrinkfold.report.codes_map import write_codes_map

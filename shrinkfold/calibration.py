@@ -33,6 +33,7 @@ from typing import Any, Final, Literal
 
 import numpy as np
 
+from shrinkfold.arcs import rescale_arc
 from shrinkfold.codes import (
     NO_PATTERN,
     SIDE_FOR_ORIENTATION,
@@ -42,7 +43,8 @@ from shrinkfold.codes import (
     Pattern,
 )
 from shrinkfold.errors import ShrinkfoldError
-from shrinkfold.rules import CROSS_CLEARANCE_MM, FLAT_PHI
+from shrinkfold.lookup import Family, PatternLookup, parse_lookup
+from shrinkfold.rules import CROSS_CLEARANCE_MM, FLAT_PHI, MIN_FEATURE_MM
 
 CurveType = Literal["one_axis", "dual_axis"]
 CURVE_TYPES: Final[tuple[CurveType, ...]] = ("one_axis", "dual_axis")
@@ -111,6 +113,8 @@ class Calibration:
         shrink_ratio: the film's in-plane shrink R at the folding temperature.
         curves: ``one_axis`` and ``dual_axis`` :class:`Curve`.
         sim: the simulator's fitted material parameters (``[sim]`` table; empty = defaults).
+        lookup: the synthesized pattern families (``[[lookup.*]]`` tables, issue 7), or None:
+            then every pattern is the paper's, interpolated on the Table 2 curve.
     """
 
     name: str
@@ -125,6 +129,7 @@ class Calibration:
     shrink_ratio: float
     curves: Mapping[str, Curve]
     sim: Mapping[str, float] = field(default_factory=dict)
+    lookup: PatternLookup | None = None
 
     @property
     def ref(self) -> CalibrationRef:
@@ -175,7 +180,7 @@ class Calibration:
                 curve.widths_mm, curve.depths_mm, curve.chords_mm, strict=True
             ):
                 thickness = self.film_thickness_mm + (self.resin_thickness_mm if width else 0.0)
-                d, c = _rescale_arc(depth - thickness, chord, scale)
+                d, c = rescale_arc(depth - thickness, chord, scale)
                 depths.append(d + thickness)
                 chords.append(c)
                 phis.append((d + thickness) / c)
@@ -187,7 +192,14 @@ class Calibration:
                 chords_mm=tuple(chords),
             )
             _check_monotone(self.name, ptype, curves[ptype])
-        return replace(self, patch_size_mm=patch_size_mm, curves=curves)
+        lookup = (
+            self.lookup.for_patch_size(
+                patch_size_mm, self.film_thickness_mm + self.resin_thickness_mm
+            )
+            if self.lookup is not None
+            else None
+        )
+        return replace(self, patch_size_mm=patch_size_mm, curves=curves, lookup=lookup)
 
     def pattern_for(self, patch: Patch) -> Pattern:
         """The pattern this calibration gives a patch's code (type, phi, orientation).
@@ -201,11 +213,42 @@ class Calibration:
         curve = self.curves[patch.type]
         if patch.phi <= curve.phi_min:
             return NO_PATTERN
-        width = round(curve.bar_width(patch.phi), 3)
         side = SIDE_FOR_ORIENTATION[patch.orientation]
+        if self.lookup is not None:
+            pattern, _ = self.lookup.choose(
+                patch.type, patch.phi, side, self.measured_family(patch.type), curve.phi_min
+            )
+            return pattern
+        width = round(curve.bar_width(patch.phi), 3)
         if patch.type == "one_axis":
             return Pattern(kind="bars", side=side, bar_width_mm=width, count=3)
         return Pattern(kind="cross", side=side, bar_width_mm=width)
+
+    def measured_family(self, ptype: CurveType) -> Family | None:
+        """The paper's pattern (three bars / a cross) as a lookup family, over the printable
+        part of the measured curve (widths >= 0.5 mm, the 0.5 mm end interpolated)."""
+        curve = self.curves[ptype]
+        lo = self.printable_phi(ptype, MIN_FEATURE_MM)
+        if lo is None:
+            return None
+        phis = [lo[0]] + [p for p in curve.phis if p > lo[0] + 1e-12]
+        widths = [curve.bar_width(p) for p in phis]
+        template: dict[str, Any] = (
+            {"kind": "bars", "count": 3} if ptype == "one_axis" else {"kind": "cross"}
+        )
+        chords = [float(np.interp(p, curve.phis, curve.chords_mm)) for p in phis]
+        return Family(
+            ptype,
+            "Table 2 bars" if ptype == "one_axis" else "Table 2 cross",
+            template,
+            "bar_width_mm",
+            tuple(widths),
+            tuple(phis),
+            tuple(phis),
+            tuple(chords),
+            components=3 if ptype == "one_axis" else 1,
+            measured=True,
+        )
 
     def check_phi(self, patch: Patch) -> None:
         """Refuse a phi beyond what this calibration measured (never extrapolate)."""
@@ -234,22 +277,6 @@ class Calibration:
             "patch_size_mm": self.patch_size_mm,
             "ranges": {t: [c.phi_min, c.phi_max] for t, c in self.curves.items()},
         }
-
-
-def _rescale_arc(sagitta: float, chord: float, scale: float) -> tuple[float, float]:
-    """Scale a circular arc's length by ``scale`` keeping its radius: (sagitta, chord) in mm."""
-    if sagitta <= 1e-9:
-        return (0.0, chord * scale)
-    radius = (chord * chord / 4 + sagitta * sagitta) / (2 * sagitta)
-    half_angle = math.asin(min(1.0, chord / (2 * radius)))
-    if sagitta > radius:  # more than a half circle
-        half_angle = math.pi - half_angle
-    new_half = half_angle * scale
-    if new_half >= math.pi:
-        raise ShrinkfoldError(
-            f"calibration: an arc of radius {radius:.2f} mm scaled x{scale:g} closes on itself"
-        )
-    return (radius * (1 - math.cos(new_half)), 2 * radius * math.sin(new_half))
 
 
 def _check_monotone(source: str, ptype: str, curve: Curve) -> None:
@@ -350,8 +377,12 @@ def parse_calibration(text: str, source: str) -> Calibration:
         ratio = _shrink_ratio_from_uncoated(curves, film_t, patch_mm)
     elif not (isinstance(ratio, int | float) and 0 < ratio <= 1):
         raise ShrinkfoldError(f"{source}: header: 'shrink_ratio' must be in (0, 1]")
-    sim = doc.get("sim", {})
-    if not isinstance(sim, dict) or not all(
+    raw_sim = doc.get("sim", {})
+    if not isinstance(raw_sim, dict):
+        raise ShrinkfoldError(f"{source}: [sim] must be a table")
+    # sub-tables of [sim] (e.g. the temperature profile) are read by their own modules
+    sim = {k: v for k, v in raw_sim.items() if not isinstance(v, dict | list)}
+    if not all(
         isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
         for v in sim.values()
     ):
@@ -369,6 +400,7 @@ def parse_calibration(text: str, source: str) -> Calibration:
         shrink_ratio=float(ratio),
         curves=curves,
         sim={k: float(v) for k, v in sim.items()},
+        lookup=parse_lookup(doc.get("lookup"), patch_mm, source),
     )
 
 

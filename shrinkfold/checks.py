@@ -76,29 +76,36 @@ def check_resin_inside(layout: Layout) -> list[Check]:
 
 
 def check_pattern_widths(codes: Codes, calibration: Calibration) -> list[Check]:
-    """The 0.5 mm rule on the pattern parameters, with the printable phi range as the fix."""
+    """The 0.5 mm rule on the pattern widths (bars, cross arms, islands), with the printable phi
+    range as the fix where the calibration knows the pattern. The other family parameters (dash,
+    gap, dot pitch) are held to the rule by the codes reader (``validate_pattern``)."""
     bad = []
     for patch in codes.patches:
         pattern = patch.pattern
         if pattern is None or pattern.kind == "none" or pattern.bar_width_mm is None:
             continue
         if pattern.bar_width_mm < MIN_FEATURE_MM - 1e-9:
-            printable = (
-                calibration.printable_phi(cast(CurveType, patch.type), MIN_FEATURE_MM)
-                if patch.type in calibration.curves
-                else None
-            )
-            fix = (
-                f"printable {patch.type} phi at {codes.patch_size_mm:g} mm patches: "
-                f"{printable[0]:.3f}-{printable[1]:.3f}"
-                if printable
-                else "no printable phi at this patch size"
-            )
+            if pattern.kind == "dots" or pattern.dashes is not None:
+                # the calibration's widths are those of solid bars and crosses: no phi range here
+                fix = f"make every feature of the pattern at least {MIN_FEATURE_MM} mm"
+            else:
+                printable = (
+                    calibration.printable_phi(cast(CurveType, patch.type), MIN_FEATURE_MM)
+                    if patch.type in calibration.curves
+                    else None
+                )
+                fix = (
+                    f"printable {patch.type} phi at {codes.patch_size_mm:g} mm patches: "
+                    f"{printable[0]:.3f}-{printable[1]:.3f}"
+                    if printable
+                    else "no printable phi at this patch size"
+                )
+            what = "dots island edge" if pattern.kind == "dots" else f"{pattern.kind} width"
             bad.append(
                 Check(
                     "min_feature",
                     False,
-                    f"{pattern.kind} width {pattern.bar_width_mm:.3f} mm (phi {patch.phi:.3f}) is "
+                    f"{what} {pattern.bar_width_mm:.3f} mm (phi {patch.phi:.3f}) is "
                     f"below the {MIN_FEATURE_MM} mm MIP-SL minimum; {fix}",
                     patch.key,
                 )
@@ -165,6 +172,8 @@ def _continues(a: Patch, b: Patch, patch_size: float) -> bool:
         and pa.count == pb.count
         and pa.length_mm is None
         and pb.length_mm is None
+        and pa.dashes is None  # dashes stop short of the patch edge: they never run on
+        and pb.dashes is None
         and pa.side == pb.side
     )
     if not same:

@@ -101,6 +101,17 @@ def make_parser() -> argparse.ArgumentParser:
     sim.add_argument("--element-mm", type=float, metavar="MM", help="hex element edge (0.5)")
     sim.set_defaults(run=_cmd_simulate)
 
+    opt = sub.add_parser(
+        "optimize",
+        parents=[common],
+        help="rebuild a build folder with closed-loop pattern optimisation",
+        description="Rebuild OUT from the source and options its provenance.json records, "
+        "with --optimize: the whole part is simulated and each patch's pattern adjusted "
+        "toward the target surface.",
+    )
+    opt.add_argument("out", type=Path, metavar="OUT")
+    opt.set_defaults(run=_cmd_optimize)
+
     cal = sub.add_parser(
         "calibrate",
         parents=[common],
@@ -110,9 +121,15 @@ def make_parser() -> argparse.ArgumentParser:
     )
     cal.add_argument("measurements", type=Path, nargs="?", metavar="MEASUREMENTS.csv")
     cal.add_argument("-o", "--out", type=Path, required=True, metavar="CALIBRATION.toml")
-    cal.add_argument("--synthesize", action="store_true", help="pattern families (not yet)")
+    cal.add_argument(
+        "--synthesize",
+        action="store_true",
+        help="also simulate the pattern families into a phi -> pattern lookup (issue 7)",
+    )
     cal.add_argument("--element-mm", type=float, default=0.5, metavar="MM")
-    cal.add_argument("--max-evals", type=int, default=60, help="fit evaluations")
+    cal.add_argument(
+        "--max-evals", type=int, default=60, help="fit evaluations (0: keep the [sim] as is)"
+    )
     cal.set_defaults(run=_cmd_calibrate)
 
     from shrinkfold.masks.commands import register as register_masks
@@ -134,10 +151,6 @@ def _progress(quiet: bool) -> Callable[[str], None]:
 def _cmd_build(args: argparse.Namespace) -> int:
     from shrinkfold.build import BuildOptions, build
 
-    if args.optimize:
-        from shrinkfold.errors import ShrinkfoldError
-
-        raise ShrinkfoldError("--optimize needs the fold simulator, which this version lacks")
     options = BuildOptions(
         out=args.out,
         assignments=args.assignments,
@@ -148,6 +161,7 @@ def _cmd_build(args: argparse.Namespace) -> int:
         allow_failed_checks=args.allow_failed_checks,
         units=args.units,
         element_mm=args.element_mm,
+        optimize=args.optimize,
     )
     result = build(args.source, options, _progress(args.quiet))
     failed = [c for c in result.checks if c.failed]
@@ -186,17 +200,51 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_optimize(args: argparse.Namespace) -> int:
+    import hashlib
+    import json
+
+    from shrinkfold.errors import ShrinkfoldError
+
+    record = args.out / "provenance.json"
+    try:
+        prov = json.loads(record.read_text(encoding="utf-8"))
+        argv = [str(a) for a in prov["command"]]
+        at = argv.index("build")
+    except (OSError, ValueError, KeyError, TypeError):
+        raise ShrinkfoldError(
+            f"{args.out}: not a build folder with a provenance.json recording a build "
+            f"command; run shrinkfold build SOURCE -o {args.out} first"
+        ) from None
+    build_args = make_parser().parse_args(argv[at:])
+    source = Path(build_args.source)
+    if not source.is_file():
+        raise ShrinkfoldError(f"{record}: the source {source} is no longer there")
+    if hashlib.sha256(source.read_bytes()).hexdigest() != prov.get("source_sha256"):
+        raise ShrinkfoldError(
+            f"{record}: {source} changed since {args.out} was built; build it again first"
+        )
+    build_args.out = args.out
+    build_args.optimize = True
+    build_args.skip = ",".join(s for s in build_args.skip.split(",") if s.strip() != "sim")
+    build_args.quiet = args.quiet
+    return _cmd_build(build_args)
+
+
 def _cmd_calibrate(args: argparse.Namespace) -> int:
     from shrinkfold.errors import ShrinkfoldError
 
-    if args.synthesize:
-        raise ShrinkfoldError("--synthesize: pattern families are not in this version yet")
-    if not args.element_mm > 0 or args.max_evals < 1:
-        raise ShrinkfoldError("--element-mm must be > 0 and --max-evals >= 1")
+    if not args.element_mm > 0 or args.max_evals < 0:
+        raise ShrinkfoldError("--element-mm must be > 0 and --max-evals >= 0 (0: no fit)")
     from shrinkfold.sim.calibrate import calibrate, results_table
 
     _, results = calibrate(
-        args.measurements, args.out, args.element_mm, args.max_evals, _progress(args.quiet)
+        args.measurements,
+        args.out,
+        args.element_mm,
+        args.max_evals,
+        _progress(args.quiet),
+        synthesize=args.synthesize,
     )
     print(results_table(results))
     return 0

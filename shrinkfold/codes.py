@@ -19,13 +19,13 @@ from pathlib import Path
 from typing import Any, Final, Literal, cast, get_args
 
 from shrinkfold.errors import ShrinkfoldError, atomic_write_text, where_patch
-from shrinkfold.rules import FLAT_PHI, GRID_TOL_MM
+from shrinkfold.rules import FLAT_PHI, GRID_TOL_MM, MIN_FEATURE_MM, PATTERN_CLEARANCE_MM
 
 CODES_VERSION: Final = 1
 
 PatchType = Literal["flat", "one_axis", "dual_axis"]
 Orientation = Literal["up", "down", "flat"]
-PatternKind = Literal["none", "bars", "cross"]
+PatternKind = Literal["none", "bars", "cross", "dots"]
 Side = Literal["top", "bottom"]
 
 PATCH_TYPES: Final[tuple[str, ...]] = get_args(PatchType)
@@ -39,8 +39,19 @@ SIDE_FOR_ORIENTATION: Final[dict[str, Side]] = {"up": "bottom", "down": "top"}
 KINDS_FOR_TYPE: Final[dict[str, tuple[str, ...]]] = {
     "flat": ("none",),
     "one_axis": ("none", "bars"),
-    "dual_axis": ("none", "cross"),
+    "dual_axis": ("none", "cross", "dots"),
 }
+#: The ``params`` keys of each pattern family (docs/patterns.md); other keys are kept and ignored.
+FAMILY_PARAMS: Final[dict[str, tuple[str, ...]]] = {
+    "none": (),
+    "bars": ("dash_mm", "gap_mm"),
+    "cross": (),
+    "dots": ("pitch_mm", "count"),
+}
+#: Most parallel bars a one-axis pattern may have (issue 7: the families' bar count is 1-3).
+MAX_BARS: Final = 3
+#: Slack of the family rules, mm: values written at 1e-6 mm resolution must read back valid.
+_FAMILY_TOL_MM: Final = 1e-5
 
 Point = tuple[float, float]
 Ring = tuple[Point, ...]
@@ -73,16 +84,19 @@ class Piece:
 
 @dataclass(frozen=True)
 class Pattern:
-    """The resin constraint pattern of one patch (CONTRACT: pattern geometry).
+    """The resin constraint pattern of one patch (CONTRACT: pattern geometry; docs/patterns.md).
 
     Attributes:
-        kind: ``none``, ``bars`` (one-axis) or ``cross`` (dual-axis).
+        kind: ``none``, ``bars`` (one-axis), ``cross`` or ``dots`` (dual-axis).
         side: ``top`` or ``bottom``; None only for ``none``.
-        bar_width_mm: width of each bar or of both cross arms (l1 / l2 in the paper).
-        count: number of parallel bars (bars only; the paper uses 3).
+        bar_width_mm: width of each bar or of both cross arms (l1 / l2 in the paper); for
+            ``dots`` the edge of each square island (mm).
+        count: number of parallel bars (bars only, 1-3; the paper uses 3).
         length_mm: bar length; None = through the whole patch.
         arm_length_mm: cross arm length; None = L - 1 mm.
-        params: reserved for further pattern families.
+        params: the family parameters: ``dash_mm`` and ``gap_mm`` make bars dashed; ``dots``
+            need ``pitch_mm`` and may give ``count`` (islands per row, odd). Other keys are
+            kept and ignored.
     """
 
     kind: PatternKind = "none"
@@ -93,8 +107,148 @@ class Pattern:
     arm_length_mm: float | None = None
     params: Mapping[str, Any] = field(default_factory=dict)
 
+    @property
+    def dashes(self) -> tuple[float, float] | None:
+        """(dash_mm, gap_mm) of dashed bars; None for solid bars and the other kinds.
+
+        Raises:
+            ValueError: only one of the two is given, or one is not a number.
+        """
+        if self.kind != "bars" or not any(k in self.params for k in FAMILY_PARAMS["bars"]):
+            return None
+        return (_param_number(self.params, "dash_mm"), _param_number(self.params, "gap_mm"))
+
+    @property
+    def pitch_mm(self) -> float | None:
+        """Grid pitch of a ``dots`` pattern (mm, island centre to centre); None otherwise.
+
+        Raises:
+            ValueError: a ``dots`` pattern without a numeric ``params.pitch_mm``.
+        """
+        return _param_number(self.params, "pitch_mm") if self.kind == "dots" else None
+
 
 NO_PATTERN: Final = Pattern()
+
+
+def _param_number(params: Mapping[str, Any], key: str) -> float:
+    """A numeric family parameter, finite.
+
+    Raises:
+        ValueError: missing or not a finite number, naming ``params.<key>``.
+    """
+    if key not in params:
+        raise ValueError(f"field 'params.{key}' is missing")
+    value = params[key]
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise ValueError(f"field 'params.{key}' must be a finite number, got {json.dumps(value)}")
+    return float(value)
+
+
+def dash_extent(pattern: Pattern, patch_size_mm: float) -> float:
+    """The length along a dashed bar that its dashes may occupy (mm): ``length_mm`` when given,
+    at most L - 1 mm so the dashes keep the cross arms' clearance to the next patch."""
+    span = patch_size_mm - PATTERN_CLEARANCE_MM
+    return span if pattern.length_mm is None else min(pattern.length_mm, span)
+
+
+def dots_per_row(pattern: Pattern, patch_size_mm: float) -> int:
+    """Islands per row (and per column) of a ``dots`` pattern: ``params.count`` when given, else
+    the largest odd n with (n - 1) * pitch + edge <= L - 1 mm; 0 when not even one fits."""
+    if "count" in pattern.params:
+        return int(pattern.params["count"])
+    pitch = cast(float, pattern.pitch_mm)
+    room = patch_size_mm - PATTERN_CLEARANCE_MM - float(pattern.bar_width_mm or 0.0)
+    if room < -_FAMILY_TOL_MM:
+        return 0
+    n = math.floor((max(room, 0.0) + _FAMILY_TOL_MM) / pitch) + 1
+    return n if n % 2 == 1 else n - 1
+
+
+def validate_pattern(pattern: Pattern, patch_size_mm: float | None) -> None:
+    """Check a pattern's family parameters against the patch size L (docs/patterns.md).
+
+    The reader calls this for every pattern it reads; a pattern made in Python (a design's
+    ``Pattern``, a lookup's choice) can be checked the same way. Widths below 0.5 mm are left to
+    the build's checks (they report the printable phi range); what is refused here are values no
+    check could judge: a 4th bar, half a dash specification, dashes or gaps below 0.5 mm, a dot
+    pitch that leaves less than 0.5 mm between islands, an island array that does not fit.
+    ``patch_size_mm`` None skips the rules that need L (a dash longer than the bar's extent, an
+    array wider than L - 1 mm).
+
+    Raises:
+        ValueError: naming the field (the caller adds file and patch).
+    """
+    L = patch_size_mm
+    for key in pattern.params:
+        owners = [k for k, keys in FAMILY_PARAMS.items() if key in keys]
+        if owners and pattern.kind not in owners:
+            raise ValueError(
+                f"field 'params.{key}' belongs to '{owners[0]}' patterns, "
+                f"not to a '{pattern.kind}' pattern"
+            )
+    if pattern.kind == "bars":
+        count = pattern.count
+        if isinstance(count, bool) or not isinstance(count, int) or not 1 <= count <= MAX_BARS:
+            raise ValueError(f"field 'count' must be 1, 2 or {MAX_BARS} bars, got {count!r}")
+        given = [k for k in FAMILY_PARAMS["bars"] if k in pattern.params]
+        if len(given) == 1:
+            raise ValueError(
+                f"dashed bars need both 'params.dash_mm' and 'params.gap_mm'; "
+                f"only 'params.{given[0]}' is given"
+            )
+        dashes = pattern.dashes
+        if dashes is None:
+            return
+        for key, value in zip(("dash_mm", "gap_mm"), dashes, strict=True):
+            if value < MIN_FEATURE_MM - _FAMILY_TOL_MM:
+                raise ValueError(
+                    f"field 'params.{key}' {value:g} mm is below the {MIN_FEATURE_MM} mm "
+                    f"MIP-SL minimum"
+                )
+        if L is None:
+            return
+        extent = dash_extent(pattern, L)
+        if dashes[0] > extent + _FAMILY_TOL_MM:
+            raise ValueError(
+                f"field 'params.dash_mm' {dashes[0]:g} mm: no dash fits the bar's {extent:g} mm "
+                f"(its length_mm, at most L - {PATTERN_CLEARANCE_MM:g} mm)"
+            )
+    elif pattern.kind == "dots":
+        pitch = pattern.pitch_mm
+        edge = float(pattern.bar_width_mm or 0.0)
+        assert pitch is not None  # kind is dots
+        if pitch <= 0:
+            raise ValueError(f"field 'params.pitch_mm' must be > 0, got {pitch:g}")
+        if pitch - edge < MIN_FEATURE_MM - _FAMILY_TOL_MM:
+            raise ValueError(
+                f"field 'params.pitch_mm' {pitch:g} mm leaves {pitch - edge:g} mm between "
+                f"{edge:g} mm islands; gaps must be >= {MIN_FEATURE_MM} mm "
+                f"(pitch >= {edge + MIN_FEATURE_MM:g} mm)"
+            )
+        if "count" in pattern.params:
+            n = pattern.params["count"]
+            if isinstance(n, bool) or not isinstance(n, int) or n < 1 or n % 2 == 0:
+                raise ValueError(
+                    f"field 'params.count' must be an odd integer >= 1 (one island at the "
+                    f"centre), got {json.dumps(n)}"
+                )
+        if L is None:
+            return
+        span = L - PATTERN_CLEARANCE_MM
+        if "count" in pattern.params:
+            n = pattern.params["count"]
+            need = (n - 1) * pitch + edge
+            if need > span + _FAMILY_TOL_MM:
+                raise ValueError(
+                    f"field 'params.count' {n}: {n} islands per row span {need:g} mm, more than "
+                    f"L - {PATTERN_CLEARANCE_MM:g} = {span:g} mm"
+                )
+        elif dots_per_row(pattern, L) < 1:
+            raise ValueError(
+                f"a {edge:g} mm island does not fit a {L:g} mm patch with "
+                f"{PATTERN_CLEARANCE_MM:g} mm clearance"
+            )
 
 
 @dataclass(frozen=True)
@@ -274,7 +428,7 @@ class _Reader:
         raw_patches = doc.get("patches")
         if not isinstance(raw_patches, list):
             raise self.fail(None, "field 'patches' must be a list")
-        patches = tuple(self.patch(p, i) for i, p in enumerate(raw_patches))
+        patches = tuple(self.patch(p, i, L) for i, p in enumerate(raw_patches))
         if not patches and not outline:
             raise self.fail(None, "no patches and no outline: nothing to build")
         self.check_grid(L, patches, outline)
@@ -331,7 +485,7 @@ class _Reader:
             )
         return tuple(pieces)
 
-    def patch(self, raw: Any, index: int) -> Patch:
+    def patch(self, raw: Any, index: int, patch_size_mm: float) -> Patch:
         obj = self.mapping(raw, f"patch {index}", f"patch {index}")
         row = self.integer(obj, "row", f"patch {index}", 0)
         col = self.integer(obj, "col", f"patch {index}", 0)
@@ -378,11 +532,16 @@ class _Reader:
             validate_patch(patch)
         except ValueError as exc:
             raise self.fail(where, str(exc)) from None
+        if pattern is not None:  # after validate_patch: a kind on the wrong type is named first
+            try:
+                validate_pattern(pattern, patch_size_mm)
+            except ValueError as exc:
+                raise self.fail(f"{where} pattern", str(exc)) from None
         return patch
 
-    def pattern(self, raw: Any, where: str) -> Pattern:
+    def pattern(self, raw: Any, where: str | None) -> Pattern:
         obj = self.mapping(raw, "field 'pattern'", where)
-        w = f"{where} pattern"
+        w = f"{where} pattern" if where else "pattern"
         kind = cast(PatternKind, self.choice(obj, "kind", w, PATTERN_KINDS))
         params = obj.get("params", {})
         if not isinstance(params, dict):
@@ -399,6 +558,12 @@ class _Reader:
                 else None
             )
             return Pattern(kind, side, width, count=count, length_mm=length, params=params)
+        if kind == "dots":
+            if "count" in obj:
+                raise self.fail(
+                    w, "dots have no field 'count' (the islands per row are 'params.count')"
+                )
+            return Pattern(kind, side, width, params=params)
         if "count" in obj:
             raise self.fail(w, "a cross has no field 'count'")
         arm = (
@@ -487,6 +652,24 @@ def parse_codes(doc: Any, source: str = "codes") -> Codes:
     return _Reader(source).codes(doc)
 
 
+def parse_pattern(obj: Any, source: str = "pattern", patch_size_mm: float | None = None) -> Pattern:
+    """Validate one decoded pattern object (a patch's ``pattern`` in ``codes.json``).
+
+    With ``patch_size_mm`` the family rules that need L are applied too (see
+    :func:`validate_pattern`); whether the kind fits a patch type is the patch's rule.
+
+    Raises:
+        ShrinkfoldError: ``<source>: pattern: <message>`` naming the field.
+    """
+    reader = _Reader(source)
+    pattern = reader.pattern(obj, None)
+    try:
+        validate_pattern(pattern, patch_size_mm)
+    except ValueError as exc:
+        raise reader.fail("pattern", str(exc)) from None
+    return pattern
+
+
 def read_codes(path: Path | str) -> Codes:
     """Read and validate ``codes.json``.
 
@@ -529,8 +712,8 @@ def _pattern_json(p: Pattern) -> dict[str, Any]:
             out["length_mm"] = _num(p.length_mm)
     if p.kind == "cross" and p.arm_length_mm is not None:
         out["arm_length_mm"] = _num(p.arm_length_mm)
-    if p.params:
-        out["params"] = dict(p.params)
+    if p.params:  # floats at the file's 1e-6 mm resolution, like every other length
+        out["params"] = {k: _num(v) if isinstance(v, float) else v for k, v in p.params.items()}
     return out
 
 

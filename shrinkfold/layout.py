@@ -3,8 +3,8 @@
 The layout is the one source that CAD, the simulator and the masks read (``layout.json``). Polygon
 work is done with manifold3d's ``CrossSection`` (Clipper2: exact integer booleans and offsets).
 
-Pattern geometry (CONTRACT): drawn in the patch's frame (origin at ``center_mm``, u along the
-folding axis, v perpendicular), then clipped to the patch square and the film outline.
+Pattern geometry (CONTRACT, docs/patterns.md): drawn in the patch's frame (origin at ``center_mm``,
+u along the folding axis, v perpendicular), then clipped to the patch square and the film outline.
 """
 
 from __future__ import annotations
@@ -21,9 +21,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from shrinkfold.calibration import default_arm_length
-from shrinkfold.codes import Codes, Patch, Pattern, Piece, Side
+from shrinkfold.codes import Codes, Patch, Pattern, Piece, Side, dash_extent, dots_per_row
 from shrinkfold.errors import ShrinkfoldError, atomic_write_text
-from shrinkfold.rules import AREA_EPS_MM2
+from shrinkfold.rules import AREA_EPS_MM2, FEATURE_PROBE_MM
 
 LAYOUT_VERSION: Final = 1
 
@@ -193,25 +193,89 @@ def _rect(u0: float, u1: float, v0: float, v1: float) -> Array2:
     return np.array([[u0, v0], [u1, v0], [u1, v1], [u0, v1]], dtype=np.float64)
 
 
-def pattern_local(pattern: Pattern, patch_size_mm: float) -> list[Array2]:
+#: Slack of the "wholly inside" tests of dashes, mm (a dash that just touches the limit stays).
+_INSIDE_TOL_MM: Final = 1e-9
+
+
+def pattern_local(pattern: Pattern, patch_size_mm: float, axis_deg: float = 0.0) -> list[Array2]:
     """The unclipped pattern rings in the patch frame (u along the axis, v across), mm.
+
+    Each ring is a (4, 2) float64 counter-clockwise rectangle; the rings may overlap (the cross's
+    arms), callers union them with the non-zero rule.
 
     Bars: ``count`` rectangles of width w centred at u = (i + 0.5)/count * L - L/2, running along
     v (perpendicular to the axis), ``length_mm`` long (default: beyond the square, so clipping
-    makes them run through the whole patch). Cross: one arm along u, one along v.
+    makes them run through the whole patch). Dashed bars (``params.dash_mm``/``gap_mm``): each bar
+    is cut into dashes of dash_mm centred at v = k * (dash_mm + gap_mm), k integer (a dash at the
+    centre), keeping only the whole dashes that lie within the bar's :func:`dash_extent` (at
+    most L - 1 mm: a 0.5 mm margin to the patch edge along the bar) and wholly inside the patch
+    square (it matters at oblique axes): a dash is left out, never cut into a sliver.
+    Cross: one arm along u, one along v. Dots: n x n square islands of edge w on a grid of
+    ``params.pitch_mm`` centred on the patch (n from :func:`dots_per_row`), square to the patch
+    (an isotropic array: its x/y grid does not turn with the axis, so it always fits the
+    square).
+
+    Args:
+        pattern: the pattern (its family parameters already validated).
+        patch_size_mm: patch edge L.
+        axis_deg: the patch's axis (deg from +x). Only dashed bars and dots use it: to test
+            which dashes the patch square holds, and to keep the island grid square to the patch.
     """
     L = patch_size_mm
     if pattern.kind == "none":
         return []
     w = float(pattern.bar_width_mm or 0.0)
     if pattern.kind == "bars":
-        half = 0.5 * (pattern.length_mm if pattern.length_mm is not None else 2.0 * L)
         centres = [(i + 0.5) / pattern.count * L - L / 2 for i in range(pattern.count)]
-        return [_rect(c - w / 2, c + w / 2, -half, half) for c in centres]
+        dashes = pattern.dashes
+        if dashes is None:
+            half = 0.5 * (pattern.length_mm if pattern.length_mm is not None else 2.0 * L)
+            return [_rect(c - w / 2, c + w / 2, -half, half) for c in centres]
+        return _dashed_bars(centres, w, dashes, dash_extent(pattern, L), L, axis_deg)
     if pattern.kind == "cross":
         arm = pattern.arm_length_mm if pattern.arm_length_mm is not None else default_arm_length(L)
         return [_rect(-arm / 2, arm / 2, -w / 2, w / 2), _rect(-w / 2, w / 2, -arm / 2, arm / 2)]
+    if pattern.kind == "dots":
+        n = dots_per_row(pattern, L)
+        offsets = (np.arange(n) - (n - 1) / 2) * float(pattern.pitch_mm or 0.0)
+        squares = [
+            _rect(x - w / 2, x + w / 2, y - w / 2, y + w / 2) for y in offsets for x in offsets
+        ]
+        if axis_deg == 0.0:
+            return squares
+        # frame_to_world turns the patch frame by the axis: turn the grid back so it ends square
+        return frame_to_world(squares, (0.0, 0.0), -axis_deg)
     raise ShrinkfoldError(f"pattern kind {pattern.kind!r} has no geometry")
+
+
+def _dashed_bars(
+    centres: Sequence[float],
+    width: float,
+    dashes: tuple[float, float],
+    extent: float,
+    patch_size_mm: float,
+    axis_deg: float,
+) -> list[Array2]:
+    """The whole dashes of bars at u = ``centres`` (patch frame, mm): see :func:`pattern_local`."""
+    dash, gap = dashes
+    period = dash + gap
+    limit = patch_size_mm / 2 + _INSIDE_TOL_MM
+    a = math.radians(axis_deg)
+    cos_a, sin_a = math.cos(a), math.sin(a)
+    k_max = math.ceil(patch_size_mm / period)  # |v| of any kept dash is below L/sqrt(2)
+    rings = []
+    for c in centres:
+        for k in range(-k_max, k_max + 1):
+            v = k * period
+            if abs(v) + dash / 2 > extent / 2 + _INSIDE_TOL_MM:
+                continue
+            ring = _rect(c - width / 2, c + width / 2, v - dash / 2, v + dash / 2)
+            # wholly inside the patch square (world frame): a clipped dash could be a sliver
+            x = ring[:, 0] * cos_a - ring[:, 1] * sin_a
+            y = ring[:, 0] * sin_a + ring[:, 1] * cos_a
+            if max(float(np.abs(x).max()), float(np.abs(y).max())) <= limit:
+                rings.append(ring)
+    return rings
 
 
 def frame_to_world(
@@ -227,17 +291,50 @@ def frame_to_world(
 def patch_pattern(
     patch: Patch, patch_size_mm: float, clip: mf.CrossSection | None = None
 ) -> mf.CrossSection:
-    """The resin of one patch in world coordinates, clipped to its square (and ``clip``)."""
+    """The resin of one patch in world coordinates, clipped to its square (and ``clip``).
+
+    Where the film outline (``clip``) cuts the pattern into a sliver narrower than the 0.5 mm
+    MIP-SL minimum, the sliver is dropped (a morphological opening by half the minimum): it
+    would not print, and it carries no fold. Unclipped features are never altered (their width
+    is judged by the checks).
+    """
     if patch.pattern is None or patch.pattern.kind == "none":
         return mf.CrossSection()
     rings = frame_to_world(
-        pattern_local(patch.pattern, patch_size_mm), patch.center_mm, patch.axis_deg
+        pattern_local(patch.pattern, patch_size_mm, patch.axis_deg), patch.center_mm, patch.axis_deg
     )
     cs = mf.CrossSection([np.ascontiguousarray(r) for r in rings], mf.FillRule.NonZero)
     cs = cs ^ square(patch.center_mm, patch_size_mm)
     if clip is not None:
+        unclipped = cs
         cs = cs ^ clip
+        if abs(cs.area() - unclipped.area()) > AREA_EPS_MM2 and _has_sliver(cs):
+            cs = _drop_slivers(cs)
     return cs
+
+
+def _has_sliver(cs: mf.CrossSection) -> bool:
+    """Whether a component of ``cs`` vanishes under the 0.5 mm rule's inward probe."""
+    probe = FEATURE_PROBE_MM
+    return any(part.offset(-probe, mf.JoinType.Miter, 2.0).is_empty() for part in cs.decompose())
+
+
+def _drop_slivers(cs: mf.CrossSection) -> mf.CrossSection:
+    """``cs`` without the parts narrower than the printable minimum (opening by its half),
+    kept exact where wide enough: the opened shape only selects, the original is kept."""
+    opened = cs.offset(-FEATURE_PROBE_MM, mf.JoinType.Miter, 2.0).offset(
+        FEATURE_PROBE_MM, mf.JoinType.Miter, 2.0
+    )
+    kept = opened ^ cs
+    # a tip cut at an acute angle may leave a sub-probe remnant: open once more, conservatively
+    if _has_sliver(kept):
+        kept = (
+            kept.offset(-FEATURE_PROBE_MM - 1e-3, mf.JoinType.Square).offset(
+                FEATURE_PROBE_MM + 1e-3, mf.JoinType.Square
+            )
+            ^ cs
+        )
+    return kept
 
 
 # ----------------------------------------------------------------------------------------------

@@ -22,6 +22,10 @@ FEATURE_PROBE_MM: Final = 0.5 * MIN_FEATURE_MM - 1e-4
 #: Default clearance between neighbouring crosses: arm length is L minus this (CONTRACT), mm.
 CROSS_CLEARANCE_MM: Final = 1.0
 
+#: The same clearance for the discrete pattern families (docs/patterns.md): dashes stay within a
+#: centred L - this along their bar, an island array within a centred (L - this) square.
+PATTERN_CLEARANCE_MM: Final = CROSS_CLEARANCE_MM
+
 #: Relative tolerance for CAD body volume against layout area x thickness (issue 2).
 VOLUME_RTOL: Final = 1e-3
 

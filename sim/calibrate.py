@@ -4,14 +4,24 @@ from __future__ import annotations
 
 import csv
 import io
+import tomllib
 from collections.abc import Callable
 from pathlib import Path
 
-from shrinkfold.sim.fit import CouponResult, CouponSimulator, fit_material, results_table
+from shrinkfold.sim.fit import (
+    CouponResult,
+    CouponSimulator,
+    fit_material,
+    predict_rows,
+    results_table,
+)
 from shrinkfold.sim.stage import material_from_calibration
+from shrinkfold.sim.synthesize import DEFAULT_FAMILIES, SYNTH_ELEMENT_MM
+from shrinkfold.sim.synthesize import synthesize as synthesize_families
 
 from shrinkfold.calibration import Calibration, load_calibration, parse_calibration
 from shrinkfold.errors import ShrinkfoldError, atomic_write_text
+from shrinkfold.lookup import lookup_toml, toml_value
 
 COLUMNS = ("pattern", "sample", "bar_width_mm", "depth_mm", "width_mm", "curvature")
 
@@ -45,6 +55,39 @@ def rows_from_csv(path: Path) -> dict[str, list[dict[str, str]]]:
     return out
 
 
+def _leading_comments(text: str) -> list[str]:
+    """The comment block a calibration file starts with."""
+    out: list[str] = []
+    for line in text.splitlines():
+        if not line.startswith("#") and not (out and not line.strip()):
+            break
+        out.append(line)
+    while out and not out[-1].strip():
+        out.pop()
+    return out
+
+
+def _carried_tables(base: Calibration, names: tuple[str, ...]) -> list[str]:
+    """Tables of ``base`` a refit keeps as they are (e.g. the shrink profile), with the comment
+    block above each."""
+    doc = tomllib.loads(base.text)
+    lines = base.text.splitlines()
+    out: list[str] = []
+    for name in names:
+        table = doc.get(name)
+        if not isinstance(table, dict):
+            continue
+        header = f"[{name}]"
+        at = next((i for i, line in enumerate(lines) if line.strip() == header), len(lines))
+        above: list[str] = []
+        for line in reversed(lines[:at]):
+            if not line.startswith("#"):
+                break
+            above.insert(0, line)
+        out += above + [header] + [f"{k} = {toml_value(v)}" for k, v in table.items()] + [""]
+    return out
+
+
 def toml_text(
     base: Calibration,
     rows: dict[str, list[dict[str, str]]] | None,
@@ -53,9 +96,14 @@ def toml_text(
     source: str,
 ) -> str:
     """A calibration file: the base's header, the measured rows, and the fitted [sim] table."""
-    head = [
+    # a refit of the shipped measurements keeps their description; new ones get a generic one
+    described = [] if rows is not None else _leading_comments(base.text)
+    head = described or [
         "# shrinkfold calibration written by `shrinkfold calibrate`.",
         f"# Measurements: {source}. curvature = depth / width, the caliper reading (CONTRACT).",
+    ]
+    head += [
+        "",
         f'name = "{name}"',
         f'source = "{source}"',
         f"patch_size_mm = {base.measured_patch_mm}",
@@ -90,11 +138,14 @@ def toml_text(
                 f"curvature = {phi}",
                 "",
             ]
-    tail = [
-        "# The fold simulator's material, fitted on the one-axis rows (shrinkfold calibrate).",
+    tail = _carried_tables(base, ("shrink_profile",))
+    tail += [
+        "# The fold simulator's material (shrinkfold.sim), fitted on the one-axis rows above only",
+        "# (shrinkfold calibrate, Nelder-Mead on R, resin stiffness and side difference); the",
+        "# dual-axis rows are the held-out check. See docs/simulation.md for the table.",
         "[sim]",
     ]
-    tail += [f"{k} = {v:.6g}" for k, v in sim.items()]
+    tail += [f"{k} = {toml_value(float(v))}" for k, v in sim.items()]
     return "\n".join(head + body + tail) + "\n"
 
 
@@ -104,8 +155,13 @@ def calibrate(
     element_mm: float,
     max_evaluations: int,
     progress: Callable[[str], None],
+    synthesize: bool = False,
 ) -> tuple[Calibration, list[CouponResult]]:
-    """Fit the simulator on the one-axis rows, predict the dual-axis rows, write ``out``."""
+    """Fit the simulator on the one-axis rows, predict the dual-axis rows, write ``out``.
+
+    ``max_evaluations`` 0 keeps the base calibration's ``[sim]`` parameters (no fit).
+    ``synthesize`` adds the pattern-family lookup (sim/synthesize.py) simulated with them.
+    """
     base = load_calibration()
     rows = rows_from_csv(measurements) if measurements is not None else None
     source = str(measurements) if measurements is not None else base.source
@@ -117,9 +173,13 @@ def calibrate(
     simulator = CouponSimulator(
         draft.measured_patch_mm, draft.film_thickness_mm, draft.resin_thickness_mm, element_mm
     )
-    material, results = fit_material(
-        draft, material_from_calibration(draft), simulator, max_evaluations, progress
-    )
+    if max_evaluations > 0:
+        material, results = fit_material(
+            draft, material_from_calibration(draft), simulator, max_evaluations, progress
+        )
+    else:
+        material = material_from_calibration(draft)
+        results = predict_rows(draft, material, simulator)
     sim = {
         "shrink_ratio": material.shrink_ratio,
         "resin_stiffness": material.resin_stiffness,
@@ -128,6 +188,26 @@ def calibrate(
         "element_mm": element_mm,
     }
     text = toml_text(base, rows, sim, name, source)
+    if synthesize:
+        # at most the builds' element: a part then folds as its coupons did
+        fine = CouponSimulator(
+            draft.measured_patch_mm,
+            draft.film_thickness_mm,
+            draft.resin_thickness_mm,
+            min(element_mm, SYNTH_ELEMENT_MM),
+        )
+        rows_fine = predict_rows(draft, material, fine)
+        families = synthesize_families(
+            DEFAULT_FAMILIES, draft.measured_patch_mm, material, fine, rows_fine, progress
+        )
+        text += (
+            "\n# Pattern families (issue 7, docs/patterns.md): each member simulated as one "
+            f"coupon at {fine.element_mm:g} mm\n# elements with the [sim] material above; phi_sim "
+            "is the simulator's caliper reading, phi the\n# same mapped onto Table 2 through the "
+            "simulator's error on its rows (sim/synthesize.py).\n# Regenerate: shrinkfold "
+            "calibrate -o shrinkfold/data/calibration/default.toml --synthesize --max-evals 0\n\n"
+            + lookup_toml(families)
+        )
     fitted = parse_calibration(text, str(out))
     atomic_write_text(out, text)
     return fitted, results

@@ -62,12 +62,27 @@ class CouponSimulator:
     def simulate(
         self, ptype: str, width_mm: float, material: Material
     ) -> tuple[CaliperReading, bool]:
-        from shrinkfold.codes import FilmSettings
-
+        """A Table 2 coupon: three bars or a cross of ``width_mm`` (0 = uncoated)."""
         dual = ptype == "dual_axis"
         pattern = (
             Pattern("cross" if dual else "bars", "bottom", width_mm) if width_mm > 0 else Pattern()
         )
+        return self.simulate_pattern(ptype, pattern, material, key=(ptype, round(width_mm, 6)))
+
+    def simulate_pattern(
+        self,
+        ptype: str,
+        pattern: Pattern,
+        material: Material,
+        key: tuple[str, float] | None = None,
+    ) -> tuple[CaliperReading, bool]:
+        """One coupon of ``pattern`` (bottom side, orientation up) read with the caliper.
+
+        ``key`` names the coupon for warm starts across material changes (None: cold start).
+        """
+        from shrinkfold.codes import FilmSettings
+
+        dual = ptype == "dual_axis"
         center = (self.L / 2, self.L / 2)
         patch = Patch(
             0, 0, center, "dual_axis" if dual else "one_axis", 0.0, 0.1, "up", pattern=pattern
@@ -75,12 +90,12 @@ class CouponSimulator:
         codes = Codes(self.L, (patch,), film=FilmSettings(self.t, self.r))
         mesh = build_mesh(layout_from_codes(codes), self.element_mm)
         solver = ShapeMatchingSolver(build_model(mesh, material))
-        key = (ptype, round(width_mm, 6))
-        start = self._warm.get(key)
+        start = self._warm.get(key) if key is not None else None
         if start is None or start.shape != mesh.vertices.shape:
             start = mesh.vertices
         result = solver.solve(State(start), max_iterations=self.max_iterations, tol=self.tol)
-        self._warm[key] = result.state.positions
+        if key is not None:
+            self._warm[key] = result.state.positions
         reading = read_patch(mesh, result.state.positions, center, self.L, 0.0, dual)
         return reading, result.converged
 

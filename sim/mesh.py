@@ -14,7 +14,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Final
+from typing import Final, Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -47,6 +47,8 @@ class HexMesh:
         element_mm: cell edge h, mm.
         origin: (x0, y0) of cell (0, 0), mm.
         film_thickness_mm: t, mm.
+        fill: (m,) float64, the share of each element's column its resin polygon covers (1 for
+            film elements; 1 for every covered resin element under the ``centre`` rule).
     """
 
     vertices: NDArray[np.float64]
@@ -57,6 +59,12 @@ class HexMesh:
     element_mm: float
     origin: tuple[float, float]
     film_thickness_mm: float
+    fill: NDArray[np.float64] | None = None
+
+    @property
+    def fills(self) -> NDArray[np.float64]:
+        """(m,) :attr:`fill`, ones when the mesh was built with the centre rule."""
+        return self.fill if self.fill is not None else np.ones(self.n_elements)
 
     @property
     def n_vertices(self) -> int:
@@ -99,6 +107,29 @@ def cells_inside(
     return (np.cumsum(toggles[:, :nx], axis=1) % 2).astype(bool)
 
 
+#: Face-connected groups of fewer cells than this are left out of the mesh (see below).
+MIN_COMPONENT_CELLS: Final = 4
+
+
+def _face_connected(film: NDArray[np.bool_]) -> NDArray[np.bool_]:
+    """``film`` without the cells that hang on the rest by an edge or a corner only.
+
+    Where a slanted outline is turned into cells, the staircase leaves cells that touch the
+    body only diagonally: hexes sharing an edge form a hinge, so such a cell flaps freely and
+    sets the fold's maximum distance to the target alone. Groups of fewer than
+    :data:`MIN_COMPONENT_CELLS` face-connected cells are dropped.
+    """
+    from scipy import ndimage
+
+    labels, count = ndimage.label(film)  # default structure: 4-connected (faces)
+    if count == 0:
+        return film
+    sizes = np.bincount(labels.reshape(-1), minlength=count + 1)
+    keep = sizes >= MIN_COMPONENT_CELLS
+    keep[0] = False
+    return np.asarray(keep[labels], dtype=bool)
+
+
 def estimate_size(layout: Layout, element_mm: float, film_layers: int) -> tuple[int, int]:
     """(vertices, elements) upper estimate before building, to refuse what cannot fit."""
     x0, y0, x1, y1 = layout.bounds()
@@ -106,8 +137,38 @@ def estimate_size(layout: Layout, element_mm: float, film_layers: int) -> tuple[
     return (cols * (film_layers + 3), cols * (film_layers + 2))
 
 
-def build_mesh(layout: Layout, element_mm: float = 0.5, film_layers: int = 2) -> HexMesh:
+#: Sub-samples per cell edge for the ``area`` coverage rule.
+COVERAGE_SAMPLES: Final = 4
+
+Coverage = Literal["area", "centre"]
+
+
+def _covered_share(
+    polygons: Sequence[Polygon],
+    xs: NDArray[np.float64],
+    ys: NDArray[np.float64],
+    h: tuple[float, float],
+) -> NDArray[np.float64]:
+    """(len(ys), len(xs)) share of each cell (centres xs, ys; edges h) inside the polygons,
+    from COVERAGE_SAMPLES^2 sub-cell centres."""
+    n = COVERAGE_SAMPLES
+    offsets = (np.arange(n) + 0.5) / n - 0.5
+    fx = (xs[:, None] + offsets[None, :] * h[0]).reshape(-1)
+    fy = (ys[:, None] + offsets[None, :] * h[1]).reshape(-1)
+    fine = cells_inside(polygons, fx, fy).astype(np.float64)
+    share: NDArray[np.float64] = fine.reshape(len(ys), n, len(xs), n).mean(axis=(1, 3))
+    return share
+
+
+def build_mesh(
+    layout: Layout, element_mm: float = 0.5, film_layers: int = 2, coverage: Coverage = "area"
+) -> HexMesh:
     """Hex mesh of ``layout`` with cells of edge ``element_mm`` (mm).
+
+    ``coverage``: ``area`` (default) gives a resin element to every column its resin touches,
+    weighted by the covered share (:attr:`HexMesh.fill`), so the fold varies continuously with
+    a feature's width and position; ``centre`` is CONTRACT's benchmark rule (an element is
+    covered when its centre lies in a bar, fully).
 
     Raises:
         ShrinkfoldError: an element edge that cannot resolve the narrowest bar.
@@ -120,11 +181,15 @@ def build_mesh(layout: Layout, element_mm: float = 0.5, film_layers: int = 2) ->
     hx, hy = (x1 - x0) / nx, (y1 - y0) / ny
     xs = np.asarray(x0 + (np.arange(nx) + 0.5) * hx, dtype=np.float64)
     ys = np.asarray(y0 + (np.arange(ny) + 0.5) * hy, dtype=np.float64)
-    film = cells_inside(layout.pieces, xs, ys)
-    covered = {
-        side: cells_inside([p for r in layout.resin[side] for p in r.polygons], xs, ys) & film
-        for side in ("top", "bottom")
-    }
+    film = _face_connected(cells_inside(layout.pieces, xs, ys))
+    share: dict[str, NDArray[np.float64]] = {}
+    for side in ("top", "bottom"):
+        polygons = [p for r in layout.resin[side] for p in r.polygons]
+        if coverage == "area":
+            share[side] = _covered_share(polygons, xs, ys, (hx, hy)) * film
+        else:
+            share[side] = (cells_inside(polygons, xs, ys) & film).astype(np.float64)
+    covered = {side: share[side] > 0 for side in share}
     narrow = narrowest_feature(layout)
     if narrow is not None and element_mm > narrow[0] + 2e-3:
         width, side, patch = narrow
@@ -143,11 +208,13 @@ def build_mesh(layout: Layout, element_mm: float = 0.5, film_layers: int = 2) ->
     kinds: list[NDArray[np.int8]] = []
     zetas: list[NDArray[np.float64]] = []
     cols: list[NDArray[np.int64]] = []
+    fills: list[NDArray[np.float64]] = []
 
-    def add(mask: NDArray[np.bool_], k: int, kind: int) -> None:
+    def add(mask: NDArray[np.bool_], k: int, kind: int, weight: NDArray[np.float64]) -> None:
         c = columns[mask]
         if not len(c):
             return
+        fills.append(weight[mask])
         ijk = np.concatenate([c, np.full((len(c), 1), k)], axis=1)
         elems.append(ijk[:, None, :] + CORNERS[None, :, :])
         kinds.append(np.full(len(c), kind, dtype=np.int8))
@@ -155,10 +222,10 @@ def build_mesh(layout: Layout, element_mm: float = 0.5, film_layers: int = 2) ->
         cols.append(c)
 
     all_cols = np.ones(len(columns), dtype=bool)
-    add(covered["bottom"][iy, ix], 0, RESIN_BOTTOM)
+    add(covered["bottom"][iy, ix], 0, RESIN_BOTTOM, share["bottom"][iy, ix])
     for layer in range(film_layers):
-        add(all_cols, 1 + layer, FILM)
-    add(covered["top"][iy, ix], film_layers + 1, RESIN_TOP)
+        add(all_cols, 1 + layer, FILM, np.ones(len(columns)))
+    add(covered["top"][iy, ix], film_layers + 1, RESIN_TOP, share["top"][iy, ix])
     ijk_all = np.concatenate(elems)  # (m, 8, 3)
     key = (ijk_all[..., 0] * (ny + 1) + ijk_all[..., 1]) * len(z_levels) + ijk_all[..., 2]
     used, inverse = np.unique(key.reshape(-1), return_inverse=True)
@@ -175,6 +242,7 @@ def build_mesh(layout: Layout, element_mm: float = 0.5, film_layers: int = 2) ->
         element_mm=float(element_mm),
         origin=(x0, y0),
         film_thickness_mm=t,
+        fill=np.concatenate(fills).astype(np.float64),
     )
 
 

@@ -70,16 +70,33 @@ def fold_distance(
             break
         rms = new_rms
     _, vertex_distance = _closest(target_V, target_F, moving)
-    a = sample_surface(moving, fold_F, rng)
-    b = sample_surface(target_V, target_F, rng)
-    _, d_ab = _closest(target_V, target_F, a)
-    _, d_ba = _closest(moving, fold_F, b)
-    pooled = np.concatenate([d_ab, d_ba])
+    max_mm, mean_mm, rms_mm = surface_distance(moving, fold_F, target_V, target_F, rng)
     return Distance(
-        max_mm=float(max(d_ab.max(), d_ba.max())),
-        mean_mm=float(pooled.mean()),
-        rms_mm=float(np.sqrt(np.mean(pooled**2))),
+        max_mm=max_mm,
+        mean_mm=mean_mm,
+        rms_mm=rms_mm,
         alignment_rms_mm=float(np.sqrt(np.mean(vertex_distance**2))),
         aligned=moving,
         vertex_distance=vertex_distance,
+    )
+
+
+def surface_distance(
+    a_V: Array, a_F: IntArray, b_V: Array, b_F: IntArray, rng: np.random.Generator
+) -> tuple[float, float, float]:
+    """Two-sided point-to-surface distance of two meshes as they lie (no alignment), mm.
+
+    Samples both surfaces area-uniformly (:func:`sample_surface`) and measures each sample's
+    distance to the other surface. Returns ``(max, mean, rms)``: ``max`` the larger one-sided
+    maximum, ``mean`` and ``rms`` pooled over the samples of both directions (CONTRACT).
+    """
+    a = sample_surface(a_V, a_F, rng)
+    b = sample_surface(b_V, b_F, rng)
+    _, d_ab = _closest(b_V, b_F, a)
+    _, d_ba = _closest(a_V, a_F, b)
+    pooled = np.concatenate([d_ab, d_ba])
+    return (
+        float(max(d_ab.max(), d_ba.max())),
+        float(pooled.mean()),
+        float(np.sqrt(np.mean(pooled**2))),
     )

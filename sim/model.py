@@ -90,5 +90,6 @@ def build_model(mesh: HexMesh, material: Material) -> Model:
         target[:, :, 2] *= np.where(film, 1.0 / mean_ratio**2, 1.0)[:, None]
     target -= target.mean(axis=1, keepdims=True)
     volume = np.prod(local.max(axis=1) - local.min(axis=1), axis=1)
-    weights = volume * np.where(film, 1.0, material.resin_stiffness)
+    # a resin element covering part of its column resists in proportion (HexMesh.fill)
+    weights = volume * np.where(film, 1.0, material.resin_stiffness * mesh.fills)
     return Model(mesh=mesh, targets=target, weights=weights, material=material)

@@ -1,7 +1,10 @@
 """The simulation stage of a build: layout -> hex model -> heating ramp -> folded outputs.
 
 Writes ``folded.ply`` (closed boundary of film + resin), ``folded_mid.ply`` (film mid-surface),
-``fold.gif`` (the fold over the heating ramp) and ``metrics.json`` into a build folder.
+``fold.gif`` (the fold over the heating ramp) and ``metrics.json`` into a build folder. The ramp
+follows the calibration's shrink-vs-temperature profile (Fig. 6, ``shrinkfold.profile_data``):
+one frame at room temperature, then ``ramp_steps`` quasi-static steps from the onset of the
+shrink to the folding temperature.
 """
 
 from __future__ import annotations
@@ -10,7 +13,7 @@ import json
 import math
 import os
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -35,6 +38,12 @@ from shrinkfold.calibration import Calibration
 from shrinkfold.codes import Codes
 from shrinkfold.errors import ShrinkfoldError, atomic_write_bytes, atomic_write_text
 from shrinkfold.layout import Layout
+from shrinkfold.profile_data import (
+    FOLDING_TEMPERATURE_C,
+    ShrinkProfile,
+    linear_profile,
+    shrink_profile,
+)
 
 Array = NDArray[np.float64]
 Progress = Callable[[str], None]
@@ -141,17 +150,43 @@ def centre_frame(mesh: HexMesh, positions: Array, radius: float) -> Array:
 
 @dataclass
 class Fold:
+    """A simulated fold: the last frame's positions (mm) and every frame of the heating ramp.
+
+    ``temperatures_c`` and ``fractions`` give each frame's temperature (degrees C) and the
+    fraction of the final shrink reached there; frame 0 is the flat film at room temperature.
+    """
+
     mesh: HexMesh
     positions: Array
     frames: list[Array]
     result: SolveResult
     iterations: int
+    temperatures_c: list[float] = field(default_factory=list)
+    fractions: list[float] = field(default_factory=list)
+
+
+def material_at(material: Material, profile: ShrinkProfile, temperature_c: float) -> Material:
+    """``material`` at ``temperature_c`` (degrees C) on the way to the folding temperature: its
+    shrink ratios moved by the profile's fraction, its side difference by the side fraction."""
+    heated = material.at(profile.fraction_at(temperature_c))
+    return replace(
+        heated, side_difference=profile.side_fraction_at(temperature_c) * material.side_difference
+    )
 
 
 def simulate_layout(
-    layout: Layout, material: Material, settings: SimSettings, progress: Progress
+    layout: Layout,
+    material: Material,
+    settings: SimSettings,
+    progress: Progress,
+    profile: ShrinkProfile | None = None,
 ) -> Fold:
-    """Fold ``layout`` over a quasi-static heating ramp (shrink ramped in ``ramp_steps``)."""
+    """Fold ``layout`` over a quasi-static heating ramp: ``ramp_steps`` temperatures along
+    ``profile`` from the onset of the shrink to the folding temperature (default profile: a
+    linear ramp from room temperature to 108 C)."""
+    if profile is None:
+        profile = linear_profile(FOLDING_TEMPERATURE_C, "no calibration")
+    temperatures = profile.ramp(settings.ramp_steps)
     check_memory(layout, settings)
     mesh = build_mesh(layout, settings.element_mm, settings.film_layers)
     progress(
@@ -162,9 +197,9 @@ def simulate_layout(
     frames = [positions.copy()]
     total = 0
     result: SolveResult | None = None
-    solver = ShapeMatchingSolver(build_model(mesh, material.at(1.0 / settings.ramp_steps)))
-    for step in range(1, settings.ramp_steps + 1):
-        solver.retarget(build_model(mesh, material.at(step / settings.ramp_steps)))
+    solver = ShapeMatchingSolver(build_model(mesh, material_at(material, profile, temperatures[0])))
+    for step, temperature in enumerate(temperatures, start=1):
+        solver.retarget(build_model(mesh, material_at(material, profile, temperature)))
         last = step == settings.ramp_steps
         # tolerances are relative to the gradient of the flat sheet under this step's targets,
         # as for a cold solve: the warm start must not make the criterion stricter
@@ -185,11 +220,24 @@ def simulate_layout(
         status = (
             "converged" if result.converged else "stalled" if result.stalled else "NOT converged"
         )
-        progress(f"heating {step}/{settings.ramp_steps}: {result.iterations} iterations, {status}")
+        progress(
+            f"heating {step}/{settings.ramp_steps} ({temperature:.1f} C, "
+            f"{100 * profile.fraction_at(temperature):.0f} % of the shrink): "
+            f"{result.iterations} iterations, {status}"
+        )
     assert result is not None
     radius = layout.patch_size_mm / 2
     frames = [centre_frame(mesh, f, radius) for f in frames]
-    return Fold(mesh=mesh, positions=frames[-1], frames=frames, result=result, iterations=total)
+    frame_temperatures = [profile.room_c, *temperatures]
+    return Fold(
+        mesh=mesh,
+        positions=frames[-1],
+        frames=frames,
+        result=result,
+        iterations=total,
+        temperatures_c=frame_temperatures,
+        fractions=[profile.fraction_at(t) for t in frame_temperatures],
+    )
 
 
 def patch_metrics(codes: Codes, fold: Fold) -> list[dict[str, Any]]:
@@ -220,6 +268,14 @@ def patch_metrics(codes: Codes, fold: Fold) -> list[dict[str, Any]]:
     return out
 
 
+def frame_label(fold: Fold, k: int) -> str:
+    """The caption of frame ``k`` of ``fold.gif``: its temperature and how far the shrink is."""
+    if len(fold.temperatures_c) != len(fold.frames):
+        return f"heating {100 * k // max(len(fold.frames) - 1, 1)} %"
+    shrink = 100 * fold.fractions[k]
+    return f"{fold.temperatures_c[k]:.1f} \N{DEGREE SIGN}C, {shrink:.0f} % of the shrink"
+
+
 def write_fold_outputs(folder: Path, fold: Fold, title: str) -> None:
     """``folded.ply``, ``folded_mid.ply`` and ``fold.gif`` of a fold."""
     quads, kinds = boundary_quads(fold.mesh)
@@ -230,13 +286,7 @@ def write_fold_outputs(folder: Path, fold: Fold, title: str) -> None:
     write_ply(folder / "folded_mid.ply", fold.positions[used], mid_tris)
     bounds = screen_bounds(fold.frames)
     images = [
-        render(
-            f,
-            tris,
-            colors,
-            bounds=bounds,
-            title=f"{title}: heating {100 * k // (len(fold.frames) - 1)} %",
-        )
+        render(f, tris, colors, bounds=bounds, title=f"{title}: {frame_label(fold, k)}")
         for k, f in enumerate(fold.frames)
     ]
     atomic_write_bytes(folder / "fold.gif", gif_bytes(images + [images[-1]] * 2))
@@ -256,7 +306,8 @@ def run_simulation_stage(
 
     started = time.monotonic()
     material = material_from_calibration(calibration, codes)
-    fold = simulate_layout(layout, material, settings, progress)
+    profile = shrink_profile(calibration)
+    fold = simulate_layout(layout, material, settings, progress, profile)
     write_fold_outputs(folder, fold, title)
     metrics: dict[str, Any] = {
         "hausdorff_mm": None,
@@ -272,6 +323,11 @@ def run_simulation_stage(
             "side_difference": material.side_difference,
             "resin_stiffness": material.resin_stiffness,
             "resin_shrink": material.resin_shrink,
+        },
+        "heating": {
+            "profile": profile.source,
+            "temperature_c": [round(t, 2) for t in fold.temperatures_c],
+            "shrink_fraction": [round(f, 4) for f in fold.fractions],
         },
         "patches": patch_metrics(codes, fold),
     }

@@ -94,3 +94,68 @@ def codes_doc(**overrides: Any) -> dict[str, Any]:
 def write_json(path: Path, doc: Any) -> Path:
     path.write_text(json.dumps(doc))
     return path
+
+
+def families_doc() -> dict[str, Any]:
+    """A 2 x 2 codes document with a pattern of every family (docs/patterns.md), both sides:
+    dashed bars and two short solid bars (up: bottom), a dot array and a short cross (down: top)."""
+    one = {"type": "one_axis", "phi": 0.24, "orientation": "up"}
+    dual = {"type": "dual_axis", "phi": 0.15, "orientation": "down"}
+    return codes_doc(
+        patches=[
+            {
+                "row": 0,
+                "col": 0,
+                "center_mm": [5.0, 5.0],
+                "axis_deg": 90.0,
+                **one,
+                "pattern": {
+                    "kind": "bars",
+                    "side": "bottom",
+                    "bar_width_mm": 0.8,
+                    "count": 3,
+                    "params": {"dash_mm": 1.5, "gap_mm": 0.75},
+                },
+            },
+            {
+                "row": 0,
+                "col": 1,
+                "center_mm": [15.0, 5.0],
+                "axis_deg": 0.0,
+                **dual,
+                "pattern": {
+                    "kind": "dots",
+                    "side": "top",
+                    "bar_width_mm": 0.8,
+                    "params": {"pitch_mm": 1.7},
+                },
+            },
+            {
+                "row": 1,
+                "col": 0,
+                "center_mm": [5.0, 15.0],
+                "axis_deg": 30.0,
+                **one,
+                "pattern": {
+                    "kind": "bars",
+                    "side": "bottom",
+                    "bar_width_mm": 1.0,
+                    "count": 2,
+                    "length_mm": 6.0,
+                },
+            },
+            {
+                "row": 1,
+                "col": 1,
+                "center_mm": [15.0, 15.0],
+                "axis_deg": 20.0,
+                **dual,
+                "pattern": {
+                    "kind": "cross",
+                    "side": "top",
+                    "bar_width_mm": 0.9,
+                    "arm_length_mm": 7.0,
+                },
+            },
+        ]
+    )

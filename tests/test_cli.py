@@ -94,6 +94,55 @@ BAD_CODES = {
         "patch (0, 0): duplicate (row, col)",
     ),
     "patch_size": (codes_doc(patch_size_mm=0), "field 'patch_size_mm' must be > 0"),
+    "dots_pitch": (
+        codes_doc(
+            patches=[
+                codes_doc()["patches"][0],
+                {
+                    **codes_doc()["patches"][1],
+                    "pattern": {
+                        "kind": "dots",
+                        "side": "top",
+                        "bar_width_mm": 0.8,
+                        "params": {"pitch_mm": -2},
+                    },
+                },
+            ]
+        ),
+        "patch (0, 1) pattern: field 'params.pitch_mm' must be > 0, got -2",
+    ),
+    "dash": (
+        codes_doc(
+            patches=[
+                {
+                    **codes_doc()["patches"][0],
+                    "pattern": {
+                        "kind": "bars",
+                        "side": "bottom",
+                        "bar_width_mm": 0.8,
+                        "params": {"dash_mm": 0.4, "gap_mm": 1.0},
+                    },
+                }
+            ]
+        ),
+        "patch (0, 0) pattern: field 'params.dash_mm' 0.4 mm is below the 0.5 mm",
+    ),
+    "dots_one_axis": (
+        codes_doc(
+            patches=[
+                {
+                    **codes_doc()["patches"][0],
+                    "pattern": {
+                        "kind": "dots",
+                        "side": "bottom",
+                        "bar_width_mm": 0.8,
+                        "params": {"pitch_mm": 2.0},
+                    },
+                }
+            ]
+        ),
+        "patch (0, 0): pattern kind 'dots' does not fit a one_axis patch",
+    ),
     "thin_bar": (
         codes_doc(
             patches=[
@@ -123,9 +172,10 @@ def test_bad_codes_files(cli, tmp_path: Path, case: str) -> None:  # type: ignor
 
 
 def test_allow_failed_checks_writes_and_reports(cli, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
-    doc = codes_doc(patches=[{**codes_doc()["patches"][0], "phi": 0.15}])  # 0.268 mm bars
+    thin = {"kind": "bars", "side": "bottom", "bar_width_mm": 0.3}  # an explicit 0.3 mm bar
+    doc = codes_doc(patches=[{**codes_doc()["patches"][0], "pattern": thin}])
     src = write_json(tmp_path / "thin.json", doc)
-    assert_one_line_error(cli("build", src), "min_feature", "0.226-0.313")
+    assert_one_line_error(cli("build", src), "min_feature", "0.300 mm")
     run = cli("build", src, "--allow-failed-checks")
     assert run.returncode == 0
     check = json.loads((tmp_path / "build" / "thin" / "check.json").read_text())

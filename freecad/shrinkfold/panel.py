@@ -17,6 +17,7 @@ import FreeCAD as App
 import FreeCADGui as Gui
 
 from . import runner
+from .describe import pattern_text
 
 UI_FILE = Path(__file__).with_name("resources") / "ui" / "sheet_panel.ui"
 #: What Export copies from a build folder (names or glob patterns).
@@ -125,10 +126,9 @@ class SheetTaskPanel:
         self.form.phiSpin.setValue(float(patch.get("phi", 0.0)))
         self.form.orientationCombo.setCurrentText(patch.get("orientation", "flat"))
         edited = any((e["row"], e["col"]) == cell for e in self.obj.Proxy.overrides(self.obj))
-        pattern = patch.get("pattern") or {}
         self.form.patchInfo.setText(
-            f"{patch.get('label') or ''} pattern {pattern.get('kind', '-')} "
-            f"({pattern.get('side', '-')}){' - edited here' if edited else ''}".strip()
+            f"{patch.get('label') or ''} pattern {pattern_text(patch.get('pattern'))}"
+            f"{' - edited here' if edited else ''}".strip()
         )
 
     # -- code edits --------------------------------------------------------------------------

@@ -172,6 +172,39 @@ def _patch_rows(codes: dict[str, Any], metrics: dict[str, Any] | None) -> tuple[
     return _table(head, rows, classes), off
 
 
+def _optimization_section(folder: Path, metrics: dict[str, Any] | None) -> str:
+    """Open-loop against optimised figures and both error maps (``--optimize``), or ''."""
+    opt = (metrics or {}).get("optimization")
+    if not isinstance(opt, dict):
+        return ""
+    rows = []
+    for key, label in (("open_loop", "open loop (lookup)"), ("optimized", "optimised")):
+        h = opt.get(key, {}).get("hausdorff_mm") or {}
+        rows.append(
+            [
+                label,
+                *(
+                    f"{h[k]:.3f}" if isinstance(h.get(k), int | float) else ""
+                    for k in ("max", "mean", "rms")
+                ),
+            ]
+        )
+    note = (
+        f"<p>{escape(str(opt.get('method', '')))}. Stopped: {escape(str(opt.get('stop', '')))} "
+        f"after {len(opt.get('history', [])) - 1} steps, {opt.get('seconds', 0):.0f} s; tolerance "
+        f"{opt.get('tolerance_mm', 0):.3f} mm (max) "
+        f"{'reached' if opt.get('reached_tolerance') else 'not reached'}.</p>"
+    )
+    figures = "".join(
+        _figure(folder, file, caption)
+        for file, caption in (
+            ("error_map_open_loop.png", "open loop: distance to the target"),
+            ("error_map_optimized.png", "optimised: distance to the target"),
+        )
+    )
+    return _table(["", "max (mm)", "mean (mm)", "rms (mm)"], rows) + note + figures
+
+
 def _masks_section(folder: Path) -> str:
     root = folder / "masks"
     sides = [s for s in ("top", "bottom") if (root / s).is_dir()]
@@ -273,6 +306,7 @@ def report_html(folder: Path, name: str) -> str:
             '<p class="note">The fold was not simulated (stage sim skipped): no fold picture '
             "and no predicted φ.</p>"
         )
+    optimization_html = _optimization_section(folder, metrics)
     checks_rows = [
         [
             escape(c.get("name", "")),
@@ -287,6 +321,11 @@ def report_html(folder: Path, name: str) -> str:
         _section("codes", "Codes map", codes_fig or '<p class="note">No codes map.</p>'),
         _section("fold", "Fold", fold_figs),
         _section("patches", "Per-patch curvature φ: designed vs predicted", patches_html),
+        *(
+            [_section("optimization", "Closed-loop optimisation", optimization_html)]
+            if optimization_html
+            else []
+        ),
         _section("masks", "Masks", _masks_section(folder)),
         _section("checks", "Checks", _table(["check", "status", "patch", "detail"], checks_rows)),
         _section("settings", "Settings and versions", _settings_section(codes, provenance, folder)),

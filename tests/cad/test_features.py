@@ -8,12 +8,22 @@ import build123d as bd
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from shrinkfold.cad import Cross, FilmSheet, ParallelBars, build_sheet, export_sheet
+from shrinkfold.cad import (
+    Cross,
+    DashedBars,
+    FilmSheet,
+    IslandArray,
+    ParallelBars,
+    build_sheet,
+    export_sheet,
+)
 from shrinkfold.cad.manifold_check import manifold_checks, merged_mesh, to_manifold
 
 from shrinkfold.calibration import assign_patterns, load_calibration
-from shrinkfold.codes import Codes, Patch, Pattern
+from shrinkfold.codes import Codes, Patch, Pattern, parse_codes
+from shrinkfold.errors import ShrinkfoldError
 from shrinkfold.layout import layout_from_codes, patch_pattern
+from tests.conftest import families_doc
 
 CAL = load_calibration()
 
@@ -137,3 +147,34 @@ def test_a_broken_mesh_is_not_a_manifold() -> None:
     assert to_manifold(V, F).volume() == pytest.approx(1.0)
     broken = to_manifold(V, F[:-1])  # one triangle missing: open
     assert broken.is_empty()
+
+
+def test_dashed_bars_and_island_array_are_the_layout_patterns() -> None:
+    dashed = DashedBars(10.0, 0.8, dash=1.5, gap=0.75, axis_deg=30.0, count=2, thickness=0.1)
+    pattern = Pattern("bars", "bottom", 0.8, count=2, params={"dash_mm": 1.5, "gap_mm": 0.75})
+    patch = Patch(0, 0, (0, 0), "one_axis", 30.0, 0.24, "up", pattern=pattern)
+    area = patch_pattern(patch, 10.0)
+    assert dashed.volume == pytest.approx(area.area() * 0.1, rel=1e-9)
+    assert len(dashed.solids()) == len(area.decompose())
+    islands = IslandArray(10.0, edge=0.7, pitch=1.5, thickness=0.2)
+    assert len(islands.solids()) == 25  # (5 - 1) * 1.5 + 0.7 <= 9 mm < (7 - 1) * 1.5 + 0.7
+    assert islands.volume == pytest.approx(25 * 0.7 * 0.7 * 0.2, rel=1e-6)  # Clipper2 grid
+    assert len(IslandArray(10.0, 0.7, 1.5, count=3).solids()) == 9
+    with pytest.raises(ShrinkfoldError, match=r"CAD dots: .*leaves 0.3 mm between 0.7 mm"):
+        IslandArray(10.0, edge=0.7, pitch=1.0)
+    with pytest.raises(ShrinkfoldError, match=r"'params.gap_mm' 0.2 mm is below"):
+        DashedBars(10.0, 0.8, dash=1.0, gap=0.2)
+
+
+def test_family_sheet_volumes_are_layout_areas_times_thickness() -> None:
+    codes = parse_codes(families_doc(), "families.json")
+    layout = layout_from_codes(assign_patterns(codes, CAL))
+    bodies = build_sheet(layout)
+    for side, body in (("top", bodies.resin_top), ("bottom", bodies.resin_bottom)):
+        assert body is not None
+        V, F = merged_mesh(body)
+        expected = layout.resin_area(side) * layout.thickness(side)
+        assert to_manifold(V, F).volume() == pytest.approx(expected, rel=1e-6)
+    assert len(bodies.resin_top.solids()) == 25 + 1  # type: ignore[union-attr]  # dots + cross
+    checks, _ = manifold_checks(bodies, layout)
+    assert all(c.ok for c in checks), [c.detail for c in checks if not c.ok]

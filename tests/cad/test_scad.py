@@ -30,19 +30,19 @@ def stl_volume(stl: Path) -> float:
     return float(mesh.volume)
 
 
-@pytest.mark.parametrize("design", ["coupons", "two_sided"])
+@pytest.mark.parametrize("design", ["coupons", "two_sided", "families"])
 def test_scad_bodies_match_step(
     cli: Callable[..., Any], root: Path, tmp_path: Path, design: str
 ) -> None:
     from shrinkfold.cad.scad import render_stl
 
-    from tests.conftest import codes_doc, write_json
+    from tests.conftest import codes_doc, families_doc, write_json
 
-    source = (
-        root / "designs" / "coupons.py"
-        if design == "coupons"
-        else write_json(tmp_path / "two.json", codes_doc())
-    )
+    source = {
+        "coupons": lambda: root / "designs" / "coupons.py",
+        "two_sided": lambda: write_json(tmp_path / "two.json", codes_doc()),
+        "families": lambda: write_json(tmp_path / "families.json", families_doc()),
+    }[design]()
     out = tmp_path / "out"
     run = cli("build", source, "-o", out, "--quiet", "--skip", "sim,masks,report")
     assert run.returncode == 0, run.stderr
@@ -51,7 +51,7 @@ def test_scad_bodies_match_step(
         assert f"\n{variable} = " in text
     assert "linear_extrude" in text and "polygon(points" in text
     expected = step_volumes(out / "flat.step")
-    wanted = {"film", "resin_bottom", "resin_top"}  # both designs print on both sides
+    wanted = {"film", "resin_bottom", "resin_top"}  # all three print on both sides
     assert set(expected) == wanted
     for body, volume in expected.items():
         stl = render_stl(out / "design.scad", tmp_path / f"{body}.stl", body)

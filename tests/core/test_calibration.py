@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -80,8 +81,12 @@ def test_patterns_side_and_none_rules() -> None:
     # between the flat threshold and the bare film's own reading: no pattern
     assert CAL.pattern_for(_patch("one_axis", 0.05)).kind == "none"
     assert CAL.pattern_for(_patch("dual_axis", 0.044)).kind == "none"
-    # below the 0.5 mm minimum: reported as is (the build's check judges printability)
-    assert CAL.pattern_for(_patch("one_axis", 0.15)).bar_width_mm == pytest.approx(0.268, abs=1e-3)
+    # below the 0.5 mm minimum, without a pattern lookup: reported as is (the build's check
+    # judges printability); with the shipped lookup, a printable family instead (issue 7)
+    bare = replace(CAL, lookup=None)
+    assert bare.pattern_for(_patch("one_axis", 0.15)).bar_width_mm == pytest.approx(0.268, abs=1e-3)
+    family = CAL.pattern_for(_patch("one_axis", 0.15))
+    assert family.bar_width_mm is not None and family.bar_width_mm >= 0.5
 
 
 def test_assign_patterns_keeps_explicit_ones_and_pins_calibration() -> None:

@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
+import pytest
+
 from shrinkfold.calibration import assign_patterns, load_calibration
 from shrinkfold.checks import Check, first_failure, layout_checks, summary
 from shrinkfold.codes import Codes, Patch, Pattern
@@ -47,7 +51,10 @@ def test_a_05_mm_bar_is_legal_and_04_is_not() -> None:
 
 
 def test_derived_width_below_minimum_fails_with_the_printable_range() -> None:
-    checks = run(Patch(0, 0, (5, 5), "one_axis", 0.0, 0.15, "up"))  # interpolates to 0.268 mm
+    # a calibration without a pattern lookup interpolates Table 2 to 0.268 mm bars
+    bare = replace(CAL, lookup=None)
+    codes = assign_patterns(Codes(10.0, (Patch(0, 0, (5, 5), "one_axis", 0.0, 0.15, "up"),)), bare)
+    checks = layout_checks(codes, layout_from_codes(codes), bare, FIELD, "mipsl_1080p")
     bad = failed(checks)
     assert bad["min_feature"][0].patch == (0, 0)
     assert "0.268 mm" in bad["min_feature"][0].detail
@@ -142,7 +149,7 @@ def test_neighbours_04_mm_apart_fail_the_gap_rule() -> None:
     assert "neighbour_fusion" in failed(run(a, b))
 
 
-def test_a_sliver_left_by_the_outline_fails_the_geometric_rule() -> None:
+def test_a_sliver_left_by_the_outline_is_dropped_not_printed() -> None:
     from shrinkfold.codes import Piece
 
     # the outline cuts the right bar (x 7.83..9.17 for 1.33 mm bars) to a 0.2 mm sliver
@@ -151,7 +158,19 @@ def test_a_sliver_left_by_the_outline_fails_the_geometric_rule() -> None:
     codes = assign_patterns(Codes(10.0, (patch,), outline=(piece,)), CAL)
     width = codes.patches[0].pattern.bar_width_mm  # type: ignore[union-attr]
     assert width is not None and width > 0.5
-    checks = layout_checks(codes, layout_from_codes(codes), CAL, FIELD, "x")
-    bad = failed(checks)
-    assert set(bad) == {"min_feature"}
-    assert "narrower than 0.5 mm" in bad["min_feature"][0].detail
+    layout = layout_from_codes(codes)
+    assert not failed(layout_checks(codes, layout, CAL, FIELD, "x"))
+    # two whole bars are kept exactly; the 0.2 mm piece of the third is gone
+    (region,) = layout.resin["bottom"]
+    assert len(region.polygons) == 2
+    area = sum(abs(_ring_area(p.outer)) for p in region.polygons)
+    assert area == pytest.approx(2 * width * 10.0, rel=1e-6)
+
+
+def _ring_area(ring: object) -> float:
+    import numpy as np
+
+    r = np.asarray(ring)
+    return 0.5 * float(
+        np.dot(r[:, 0], np.roll(r[:, 1], -1)) - np.dot(r[:, 1], np.roll(r[:, 0], -1))
+    )

@@ -16,13 +16,16 @@ from shrinkfold.codes import (
     Patch,
     Pattern,
     codes_to_json,
+    dots_per_row,
     dumps_codes,
     parse_codes,
+    parse_pattern,
     read_codes,
 )
 from shrinkfold.errors import ShrinkfoldError
 from shrinkfold.paths import PACKAGE_DIR
 from tests.conftest import codes_doc, write_json
+from tests.core.families import bar_patterns, dual_patterns
 
 SCHEMA = json.loads((PACKAGE_DIR / "schema" / "codes.schema.json").read_text())
 
@@ -124,7 +127,7 @@ _types = st.sampled_from(["flat", "one_axis", "dual_axis"])
 
 @st.composite
 def random_codes(draw: st.DrawFn) -> Codes:
-    L = draw(st.floats(5.0, 20.0))
+    L = round(draw(st.floats(5.0, 20.0)), 6)
     keys = draw(st.sets(st.tuples(st.integers(0, 4), st.integers(0, 4)), min_size=1, max_size=12))
     keys = {(r, c) for r, c in keys} | {(0, 0)}
     patches = []
@@ -139,20 +142,8 @@ def random_codes(draw: st.DrawFn) -> Codes:
         upper = 180.0 if ptype == "one_axis" else 90.0
         axis = draw(st.floats(0.0, upper, exclude_max=True))
         phi = draw(st.floats(0.044, 0.3))
-        kind = "bars" if ptype == "one_axis" else "cross"
-        pattern = draw(
-            st.one_of(
-                st.none(),
-                st.just(Pattern()),
-                st.builds(
-                    Pattern,
-                    st.just(kind),
-                    st.just(side),
-                    st.floats(0.1, 3.0),
-                    st.integers(1, 4) if kind == "bars" else st.just(3),
-                ),
-            )
-        )
+        family = bar_patterns if ptype == "one_axis" else dual_patterns
+        pattern = draw(st.one_of(st.none(), st.just(Pattern()), family(side, L)))
         patches.append(
             Patch(r, c, center, ptype, axis, round(phi, 6), orientation, pattern=pattern)  # type: ignore[arg-type]
         )
@@ -170,6 +161,15 @@ def test_codes_round_trip(codes: Codes) -> None:
         assert a.key == b.key and a.type == b.type and a.orientation == b.orientation
         assert math.isclose(a.phi, b.phi, abs_tol=1e-6)
         assert (a.pattern is None) == (b.pattern is None)
+        if a.pattern is not None and b.pattern is not None:
+            assert (a.pattern.kind, a.pattern.side, a.pattern.count) == (
+                b.pattern.kind,
+                b.pattern.side,
+                b.pattern.count,
+            )
+            assert set(a.pattern.params) == set(b.pattern.params)
+            for key, value in a.pattern.params.items():
+                assert math.isclose(value, b.pattern.params[key], abs_tol=1e-6)
 
 
 def test_schema_rejects_what_the_reader_rejects() -> None:
@@ -177,3 +177,144 @@ def test_schema_rejects_what_the_reader_rejects() -> None:
     doc["patches"][0]["type"] = "triple_axis"
     with pytest.raises(jsonschema.ValidationError):
         jsonschema.validate(doc, SCHEMA)
+
+
+# -- pattern families (docs/patterns.md) ---------------------------------------------------------
+
+
+def _with_pattern(index: int, pattern: dict[str, object], **patch: object) -> dict[str, object]:
+    """``codes_doc()`` with patch ``index`` (0: one_axis up, 1: dual_axis down) given a pattern."""
+    doc = codes_doc()
+    doc["patches"][index].update(pattern=pattern, **patch)
+    return doc
+
+
+def test_an_old_file_without_family_fields_reads_as_before() -> None:
+    """Bars with count and length, a cross with arm length, no params: the same model as
+    before the families, and written back field for field."""
+    bars = {"kind": "bars", "side": "bottom", "bar_width_mm": 1.1, "count": 2, "length_mm": 6.0}
+    cross = {"kind": "cross", "side": "top", "bar_width_mm": 0.9, "arm_length_mm": 8.0}
+    doc = codes_doc()
+    doc["patches"][0]["pattern"] = bars
+    doc["patches"][1]["pattern"] = cross
+    jsonschema.validate(doc, SCHEMA)
+    codes = parse_codes(doc, "old.json")
+    assert codes.patches[0].pattern == Pattern("bars", "bottom", 1.1, count=2, length_mm=6.0)
+    assert codes.patches[1].pattern == Pattern("cross", "top", 0.9, arm_length_mm=8.0)
+    for p in codes.patches:
+        assert p.pattern is not None and p.pattern.params == {} and p.pattern.dashes is None
+    written = codes_to_json(codes)["patches"]
+    assert [w["pattern"] for w in written] == [bars, cross]
+    default = parse_codes(
+        _with_pattern(0, {"kind": "bars", "side": "bottom", "bar_width_mm": 1.0}), "d.json"
+    )
+    assert default.patches[0].pattern == Pattern("bars", "bottom", 1.0, count=3)
+
+
+def test_family_fields_read_and_write() -> None:
+    dashed = {
+        "kind": "bars",
+        "side": "bottom",
+        "bar_width_mm": 0.6,
+        "count": 1,
+        "length_mm": 7.0,
+        "params": {"dash_mm": 1.2, "gap_mm": 0.5},
+    }
+    dots = {"kind": "dots", "side": "top", "bar_width_mm": 0.7, "params": {"pitch_mm": 1.5}}
+    doc = _with_pattern(0, dashed)
+    doc["patches"][1]["pattern"] = dots
+    jsonschema.validate(doc, SCHEMA)
+    codes = parse_codes(doc, "f.json")
+    a, b = (p.pattern for p in codes.patches)
+    assert a is not None and a.dashes == (1.2, 0.5) and a.count == 1 and a.length_mm == 7.0
+    assert b is not None and b.kind == "dots" and b.pitch_mm == 1.5
+    assert dots_per_row(b, 10.0) == 5  # (5 - 1) * 1.5 + 0.7 = 6.7; 7 would need 9.7 > 9
+    assert [p["pattern"] for p in codes_to_json(codes)["patches"]] == [dashed, dots]
+
+
+def test_dots_per_row_is_the_largest_odd_count_that_fits() -> None:
+    def n(edge: float, pitch: float, L: float = 10.0) -> int:
+        return dots_per_row(Pattern("dots", "top", edge, params={"pitch_mm": pitch}), L)
+
+    assert n(1.0, 2.0) == 5  # 4 * 2 + 1 = 9 = L - 1: fits exactly
+    assert n(1.0, 2.001) == 3
+    assert n(0.5, 1.0) == 9  # 8.5 fits, 9.5 does not
+    assert n(8.0, 9.0) == 1 and n(9.5, 10.0) == 0
+
+
+def _dots(edge: float = 0.8, side: str = "top", **params: object) -> dict[str, object]:
+    return {"kind": "dots", "side": side, "bar_width_mm": edge, "params": params}
+
+
+def _bars(
+    side: str = "bottom", params: dict[str, object] | None = None, **kw: object
+) -> dict[str, object]:
+    out: dict[str, object] = {"kind": "bars", "side": side, "bar_width_mm": 0.8, **kw}
+    if params is not None:
+        out["params"] = params
+    return out
+
+
+# (patch index, pattern, message, does the JSON Schema refuse it too?)
+BAD_FAMILIES = [
+    (1, _dots(pitch_mm=-1.0), "(0, 1) pattern: field 'params.pitch_mm' must be > 0, got -1", True),
+    (1, _dots(pitch_mm=1.2), "'params.pitch_mm' 1.2 mm leaves 0.4 mm between 0.8 mm", False),
+    (1, {**_dots(), "params": {}}, "field 'params.pitch_mm' is missing", True),
+    (1, _dots(pitch_mm="2"), "'params.pitch_mm' must be a finite number", True),
+    (1, _dots(pitch_mm=2, count=4), "'params.count' must be an odd integer >= 1", False),
+    (1, _dots(pitch_mm=2, count=7), "7 islands per row span 12.8 mm, more than L - 1", False),
+    (1, _dots(9.5, pitch_mm=10), "a 9.5 mm island does not fit a 10 mm patch", False),
+    (1, {**_dots(pitch_mm=2), "count": 3}, "dots have no field 'count'", True),
+    (
+        0,
+        _dots(side="bottom", pitch_mm=2),
+        "patch (0, 0): pattern kind 'dots' does not fit a one_axis patch (allowed: none, bars)",
+        False,
+    ),
+    (1, _bars("top"), "pattern kind 'bars' does not fit a dual_axis patch", False),
+    (0, _bars(count=4), "patch (0, 0) pattern: field 'count' must be 1, 2 or 3 bars, got 4", True),
+    (0, _bars(count=0), "field 'count' must be >= 1, got 0", True),
+    (0, _bars(params={"dash_mm": 0.3, "gap_mm": 1}), "'params.dash_mm' 0.3 mm is below", True),
+    (0, _bars(params={"dash_mm": 1, "gap_mm": 0.2}), "'params.gap_mm' 0.2 mm is below", True),
+    (0, _bars(params={"dash_mm": 1}), "dashed bars need both 'params.dash_mm' and", True),
+    (
+        0,
+        _bars(length_mm=4.0, params={"dash_mm": 5, "gap_mm": 1}),
+        "'params.dash_mm' 5 mm: no dash fits the bar's 4 mm",
+        False,
+    ),
+    (0, _bars(params={"pitch_mm": 2}), "'params.pitch_mm' belongs to 'dots' patterns", True),
+    (
+        1,
+        {"kind": "cross", "side": "top", "bar_width_mm": 1, "params": {"dash_mm": 1, "gap_mm": 1}},
+        "'params.dash_mm' belongs to 'bars' patterns, not to a 'cross' pattern",
+        True,
+    ),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize(("index", "pattern", "expected", "schema"), BAD_FAMILIES)
+def test_bad_family_values_are_one_line_naming_the_patch(
+    index: int, pattern: dict[str, object], expected: str, schema: bool
+) -> None:
+    doc = _with_pattern(index, pattern)
+    with pytest.raises(ShrinkfoldError) as err:
+        parse_codes(doc, "fam.json")
+    message = str(err.value)
+    assert message.startswith(f"fam.json: patch (0, {index})")
+    assert expected in message, message
+    assert "\n" not in message
+    if schema:  # what the schema can state without L or the width, it states too
+        with pytest.raises(jsonschema.ValidationError):
+            jsonschema.validate(doc, SCHEMA)
+
+
+def test_parse_pattern_applies_the_family_rules() -> None:
+    dots = {"kind": "dots", "side": "top", "bar_width_mm": 0.8, "params": {"pitch_mm": 2}}
+    assert parse_pattern(dots, "lookup").pitch_mm == 2.0
+    wide = {**dots, "params": {"pitch_mm": 2, "count": 7}}
+    assert parse_pattern(wide, "lookup").kind == "dots"  # without L the fit is not judged
+    with pytest.raises(ShrinkfoldError, match=r"^lookup: pattern: field 'params.count' 7: "):
+        parse_pattern(wide, "lookup", patch_size_mm=10.0)
+    with pytest.raises(ShrinkfoldError, match=r"^lookup: pattern: field 'params.gap_mm' 0.3 mm"):
+        parse_pattern(_bars(params={"dash_mm": 1, "gap_mm": 0.3}), "lookup")

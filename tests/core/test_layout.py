@@ -3,15 +3,17 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import manifold3d as mf
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from shrinkfold.calibration import assign_patterns, load_calibration
-from shrinkfold.codes import Codes, Patch, Pattern, Piece
+from shrinkfold.checks import check_feature_geometry
+from shrinkfold.codes import Codes, Patch, Pattern, Piece, dots_per_row, validate_pattern
 from shrinkfold.layout import (
     cross_section,
     layout_from_codes,
@@ -20,6 +22,8 @@ from shrinkfold.layout import (
     patch_pattern,
     ring_area,
 )
+from shrinkfold.rules import FEATURE_PROBE_MM
+from tests.core.families import analytic_area, bar_patterns, dual_patterns
 
 L = 10.0
 
@@ -152,3 +156,107 @@ def test_layout_json_round_trip() -> None:
     assert layout_to_json(again) == doc
     assert again.resin_area("top") == pytest.approx(layout.resin_area("top"), rel=1e-6)
     assert isinstance(cross_section(again.pieces), mf.CrossSection)
+
+
+# -- pattern families (docs/patterns.md) ---------------------------------------------------------
+
+
+@st.composite
+def family_patches(draw: st.DrawFn, axis: float | None = None) -> Patch:
+    """One patch at (5, 5) of L = 10 with a valid family pattern; ``axis`` None = any axis."""
+    ptype = draw(st.sampled_from(["one_axis", "dual_axis"]))
+    upper = 180.0 if ptype == "one_axis" else 90.0
+    a = draw(st.floats(0.0, upper, exclude_max=True)) if axis is None else axis
+    family = bar_patterns if ptype == "one_axis" else dual_patterns
+    pattern = draw(family("bottom", L))
+    validate_pattern(pattern, L)  # the strategies draw what the reader accepts
+    return Patch(0, 0, (5.0, 5.0), ptype, a, 0.2, "up", pattern=pattern)  # type: ignore[arg-type]
+
+
+@settings(max_examples=60)
+@given(family_patches())
+def test_every_family_feature_and_gap_is_at_least_05_mm(patch: Patch) -> None:
+    """An inward offset of just under 0.25 mm keeps every component (features >= 0.5 mm), an
+    outward one merges none (gaps >= 0.5 mm), and the build's geometric checks agree."""
+    cs = patch_pattern(patch, L)
+    parts = cs.decompose()
+    assert parts
+    for part in parts:
+        shrunk = part.offset(-FEATURE_PROBE_MM, mf.JoinType.Miter, 2.0)
+        assert not shrunk.is_empty() and len(shrunk.decompose()) == 1
+    assert len(cs.offset(FEATURE_PROBE_MM, mf.JoinType.Miter, 2.0).decompose()) == len(parts)
+    layout = layout_from_codes(Codes(L, (patch,)))
+    assert all(c.ok for c in check_feature_geometry(layout))
+
+
+@settings(max_examples=60)
+@given(family_patches(axis=0.0), st.sampled_from([0.0, 90.0]))
+def test_family_area_is_the_analytic_area(patch: Patch, axis: float) -> None:
+    """count x dashes x dash x width, n^2 x edge^2, ... (axis 0 and 90: nothing is clipped at an
+    angle; dots are square to the patch at any axis, tested below)."""
+    assert patch.pattern is not None
+    if patch.type == "dual_axis":
+        axis = 0.0  # the dual-axis range is [0, 90)
+    turned = Patch(0, 0, patch.center_mm, patch.type, axis, 0.2, "up", pattern=patch.pattern)
+    expected = analytic_area(patch.pattern, L)
+    assert patch_pattern(turned, L).area() == pytest.approx(expected, rel=1e-6)
+
+
+@given(
+    edge=st.floats(0.5, 2.0),
+    gap=st.floats(0.5, 3.0),
+    axis=st.floats(0.0, 90.0, exclude_max=True),
+)
+def test_dots_are_square_to_the_patch_at_any_axis(edge: float, gap: float, axis: float) -> None:
+    pattern = Pattern("dots", "bottom", edge, params={"pitch_mm": edge + gap})
+    at = patch_pattern(Patch(0, 0, (5.0, 5.0), "dual_axis", axis, 0.2, "up", pattern=pattern), L)
+    ref = patch_pattern(Patch(0, 0, (5.0, 5.0), "dual_axis", 0.0, 0.2, "up", pattern=pattern), L)
+    assert at.area() == pytest.approx(analytic_area(pattern, L), rel=1e-6)
+    assert (at - ref).area() < 1e-6 and (ref - at).area() < 1e-6
+    n = dots_per_row(pattern, L)
+    assert len(at.decompose()) == n * n
+    x0, y0, x1, y1 = at.bounds()  # centred, within L - 1 mm
+    assert (x0 + x1) / 2 == pytest.approx(5.0) and (y0 + y1) / 2 == pytest.approx(5.0)
+    assert x1 - x0 <= L - 1.0 + 1e-6
+
+
+@settings(max_examples=60)
+@given(family_patches())
+def test_family_patterns_are_symmetric_under_the_half_turn(patch: Patch) -> None:
+    cs = patch_pattern(patch, L)
+    turned = cs.translate((-5.0, -5.0)).rotate(180.0).translate((5.0, 5.0))
+    assert (cs - turned).area() < 1e-6 * max(cs.area(), 1.0)
+    assert (turned - cs).area() < 1e-6 * max(cs.area(), 1.0)
+
+
+def test_dashes_are_whole_centred_and_keep_the_clearance() -> None:
+    pattern = Pattern("bars", "bottom", 0.8, count=1, params={"dash_mm": 1.0, "gap_mm": 1.0})
+    patch = Patch(0, 0, (5.0, 5.0), "one_axis", 0.0, 0.2, "up", pattern=pattern)
+    parts = sorted((p.bounds() for p in patch_pattern(patch, L).decompose()), key=lambda b: b[1])
+    # dashes at v = 0, +-2, +-4 (ends at +-4.5 = L/2 - 0.5); the next one (+-6) is left out
+    assert [round((b[1] + b[3]) / 2 - 5.0, 6) for b in parts] == [-4.0, -2.0, 0.0, 2.0, 4.0]
+    assert all((b[2] - b[0], b[3] - b[1]) == pytest.approx((0.8, 1.0)) for b in parts)
+    # at 45 deg the dashes that would leave the square are dropped, never cut
+    three = replace(pattern, count=3)
+    oblique = Patch(0, 0, (5.0, 5.0), "one_axis", 45.0, 0.2, "up", pattern=three)
+    cs = patch_pattern(oblique, L)
+    kept = len(cs.decompose())
+    assert kept < 15 and cs.area() == pytest.approx(kept * 0.8, rel=1e-6)
+
+
+def test_dashed_bars_never_run_on_into_the_neighbour() -> None:
+    from shrinkfold.checks import check_neighbour_fusion
+
+    dashed = Pattern("bars", "bottom", 1.0, params={"dash_mm": 4.5, "gap_mm": 0.5})
+    solid = Pattern("bars", "bottom", 1.0)
+    for a, b in ((dashed, dashed), (solid, dashed)):
+        codes = Codes(
+            L,
+            (
+                Patch(0, 0, (5.0, 5.0), "one_axis", 0.0, 0.2, "up", pattern=a),
+                Patch(1, 0, (5.0, 15.0), "one_axis", 0.0, 0.2, "up", pattern=b),
+            ),
+        )
+        layout = layout_from_codes(codes)
+        assert all(c.ok for c in check_neighbour_fusion(codes, layout))
+        assert len(layout.resin["bottom"][1].polygons) == 3  # one 4.5 mm dash per bar

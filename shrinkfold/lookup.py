@@ -1,0 +1,329 @@
+"""The pattern lookup: phi -> a printable pattern, for every phi the film can reach (issue 7).
+
+Table 2 covers one-axis phi 0.226-0.313 and dual-axis 0.077-0.192 with features of at least
+0.5 mm; below that the paper's bars and crosses would need narrower features than MIP-SL prints.
+The lookup adds *pattern families* whose every feature is >= 0.5 mm (fewer bars, short bars,
+dashed bars, short-armed crosses, island arrays), each a one-parameter curve value -> phi
+predicted by the calibrated simulator (``shrinkfold calibrate --synthesize``, sim/synthesize.py),
+mapped onto the measurements through the simulator's own error on the Table 2 coupons.
+
+Choice rule for a patch of phi (documented in docs/patterns.md):
+
+1. the measured family (the paper's three bars / cross, Table 2) wherever it covers phi: a
+   measurement beats a prediction;
+2. else the family that covers phi with the fewest resin components, then the largest smallest
+   feature (ties: fewer, larger features), its parameter interpolated linearly to hit phi;
+3. else the nearest reachable phi (a family's end, or no pattern at the uncoated film's phi).
+
+Pure: numpy and the codes types only. The lookup is stored in the calibration TOML as
+``[[lookup.one_axis]]`` / ``[[lookup.dual_axis]]`` tables (see :func:`lookup_toml`).
+"""
+
+from __future__ import annotations
+
+import copy
+import itertools
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, replace
+from typing import Any, Final
+
+import numpy as np
+
+from shrinkfold.arcs import rescale_phi
+from shrinkfold.codes import NO_PATTERN, Pattern, parse_pattern
+from shrinkfold.errors import ShrinkfoldError
+from shrinkfold.rules import MIN_FEATURE_MM
+
+#: Pattern JSON fields that are lengths (scaled with the patch size), dotted for ``params``.
+LENGTH_FIELDS: Final = (
+    "bar_width_mm",
+    "length_mm",
+    "arm_length_mm",
+    "params.dash_mm",
+    "params.gap_mm",
+    "params.pitch_mm",
+)
+#: Pattern kinds allowed per patch type.
+KINDS_FOR_TYPE: Final = {"one_axis": ("bars",), "dual_axis": ("cross", "dots")}
+#: A target phi this close to a family's end counts as covered (phi is read to 1e-3).
+PHI_EPS: Final = 1e-6
+
+
+def get_field(obj: Mapping[str, Any], name: str) -> Any:
+    """A (possibly dotted, ``params.x``) field of a pattern JSON object; None when absent."""
+    head, _, rest = name.partition(".")
+    value = obj.get(head)
+    if rest:
+        return value.get(rest) if isinstance(value, Mapping) else None
+    return value
+
+
+def set_field(obj: dict[str, Any], name: str, value: Any) -> None:
+    """Set a (possibly dotted) field of a pattern JSON object in place."""
+    head, _, rest = name.partition(".")
+    if rest:
+        obj.setdefault(head, {})[rest] = value
+    else:
+        obj[head] = value
+
+
+def min_feature_mm(pattern: Mapping[str, Any], patch_size_mm: float) -> float:
+    """The smallest resin feature or gap of a pattern JSON object, mm (what the 0.5 mm rule
+    judges): widths, dashes and the gaps between dashes, bars and islands."""
+    sizes = [
+        float(v)
+        for f in ("bar_width_mm", "params.dash_mm", "params.gap_mm")
+        if (v := get_field(pattern, f)) is not None
+    ]
+    width = get_field(pattern, "bar_width_mm")
+    count = get_field(pattern, "count")
+    if pattern.get("kind") == "bars" and width is not None and count and count > 1:
+        sizes.append(patch_size_mm / float(count) - float(width))
+    pitch = get_field(pattern, "params.pitch_mm")
+    if pitch is not None and width is not None:
+        sizes.append(float(pitch) - float(width))
+    return min(sizes) if sizes else math.inf
+
+
+@dataclass(frozen=True)
+class Family:
+    """One pattern family: a template pattern with one length varied, and its phi curve.
+
+    Attributes:
+        ptype: ``one_axis`` or ``dual_axis``.
+        label: what a person calls it (``"1 bar"``, ``"short cross"``).
+        template: pattern JSON fields (CONTRACT pattern object, no ``side``), mm.
+        vary: the field the parameter sets (dotted for params, e.g. ``params.dash_mm``).
+        values: (n,) the parameter's values, mm, phi increasing along them.
+        phi: (n,) caliper phi used for the choice (predicted, mapped onto the measurements).
+        phi_sim: (n,) the simulator's own caliper phi (equal to ``phi`` for measured rows).
+        chord_mm: (n,) the caliper chord of each sample, mm (for the patch-size rule).
+        components: resin components per patch (the "fewer features" of the tie rule).
+        measured: True for the paper's Table 2 family.
+    """
+
+    ptype: str
+    label: str
+    template: Mapping[str, Any]
+    vary: str
+    values: tuple[float, ...]
+    phi: tuple[float, ...]
+    phi_sim: tuple[float, ...]
+    chord_mm: tuple[float, ...]
+    components: int
+    measured: bool = False
+
+    @property
+    def phi_range(self) -> tuple[float, float]:
+        return (self.phi[0], self.phi[-1])
+
+    def covers(self, phi: float) -> bool:
+        lo, hi = self.phi_range
+        return lo - PHI_EPS <= phi <= hi + PHI_EPS
+
+    def value_for(self, phi: float) -> float:
+        """The parameter (mm) that gives ``phi``, linear between samples, clamped to the ends."""
+        return float(np.interp(phi, self.phi, self.values))
+
+    def pattern_json(self, value: float, side: str) -> dict[str, Any]:
+        obj = copy.deepcopy(dict(self.template))
+        set_field(obj, self.vary, round(float(value), 3))
+        obj["side"] = side
+        return obj
+
+    def pattern(self, value: float, side: str) -> Pattern:
+        return parse_pattern(self.pattern_json(value, side), f"lookup family '{self.label}'")
+
+    def scaled(self, scale: float, thickness_mm: float, patch_size_mm: float) -> Family | None:
+        """This family on patches ``scale`` times the size: same bend radius per sample (the
+        calibration's patch-size rule); samples whose features fall below 0.5 mm are dropped.
+        None when none is left."""
+        template = copy.deepcopy(dict(self.template))
+        for name in LENGTH_FIELDS:
+            if name != self.vary and (v := get_field(template, name)) is not None:
+                set_field(template, name, float(v) * scale)
+        keep = []
+        for value, phi, chord in zip(self.values, self.phi, self.chord_mm, strict=True):
+            probe = copy.deepcopy(template)
+            set_field(probe, self.vary, value * scale)
+            if min_feature_mm(probe, patch_size_mm) >= MIN_FEATURE_MM - 1e-9:
+                keep.append((value * scale, rescale_phi(phi, chord, thickness_mm, scale), chord))
+        if len(keep) < 2:
+            return None
+        values, phis, chords = zip(*keep, strict=True)
+        ratio = [p / q if q else 1.0 for p, q in zip(self.phi_sim, self.phi, strict=True)]
+        sims = tuple(p * r for p, r in zip(phis, ratio, strict=False))
+        return replace(
+            self,
+            template=template,
+            values=tuple(values),
+            phi=tuple(phis),
+            phi_sim=sims,
+            chord_mm=tuple(c * scale for c in chords),
+        )
+
+
+@dataclass(frozen=True)
+class PatternLookup:
+    """The families of one film stack at one patch size (mm)."""
+
+    patch_size_mm: float
+    families: Mapping[str, tuple[Family, ...]]
+
+    def sim_slope(self, ptype: str, phi: float) -> float:
+        """d phi_sim / d phi at ``phi``: how the simulator's reading moves with the mapped phi
+        (every family of a type shares the one transfer map, so their samples are pooled);
+        1 outside the samples, where the map is a shift."""
+        pairs = sorted(
+            {(a, b) for f in self.families[ptype] for a, b in zip(f.phi, f.phi_sim, strict=True)}
+        )
+        if len(pairs) < 2 or not pairs[0][0] <= phi <= pairs[-1][0]:
+            return 1.0
+        xs = np.array([a for a, _ in pairs])
+        ys = np.array([b for _, b in pairs])
+        h = 0.01
+        lo, hi = max(phi - h, xs[0]), min(phi + h, xs[-1])
+        if hi - lo < 1e-9:
+            return 1.0
+        slope = (np.interp(hi, xs, ys) - np.interp(lo, xs, ys)) / (hi - lo)
+        return float(np.clip(slope, 0.2, 5.0))
+
+    def for_patch_size(self, patch_size_mm: float, thickness_mm: float) -> PatternLookup:
+        scale = patch_size_mm / self.patch_size_mm
+        if abs(scale - 1) < 1e-12:
+            return self
+        out: dict[str, tuple[Family, ...]] = {}
+        for ptype, fams in self.families.items():
+            scaled = (f.scaled(scale, thickness_mm, patch_size_mm) for f in fams)
+            out[ptype] = tuple(f for f in scaled if f is not None)
+        return PatternLookup(patch_size_mm, out)
+
+    def choose(
+        self, ptype: str, phi: float, side: str, measured: Family | None, uncoated_phi: float
+    ) -> tuple[Pattern, Family | None]:
+        """The pattern for ``phi`` (the module's choice rule) and the family it came from."""
+        families = ([measured] if measured is not None else []) + list(self.families[ptype])
+        covering = [f for f in families if f.covers(phi)]
+        if covering:
+            fam = min(covering, key=lambda f: _rank(f, f.value_for(phi), self.patch_size_mm))
+            return fam.pattern(fam.value_for(phi), side), fam
+        best: tuple[float, Family | None] = (abs(phi - uncoated_phi), None)
+        for fam in families:
+            for end in fam.phi_range:
+                if abs(phi - end) < best[0]:
+                    best = (abs(phi - end), fam)
+        nearest = best[1]
+        if nearest is None:
+            return NO_PATTERN, None
+        return nearest.pattern(nearest.value_for(phi), side), nearest
+
+
+def _rank(fam: Family, value: float, patch_size_mm: float) -> tuple[int, int, float]:
+    probe = fam.pattern_json(value, "top")
+    return (0 if fam.measured else 1, fam.components, -min_feature_mm(probe, patch_size_mm))
+
+
+def _floats(raw: Any, what: str, n: int | None) -> tuple[float, ...]:
+    if not isinstance(raw, list) or not raw or (n is not None and len(raw) != n):
+        size = f" of {n}" if n is not None else ""
+        raise ValueError(f"'{what}' must be a non-empty list{size} of numbers")
+    if not all(isinstance(v, int | float) and not isinstance(v, bool) for v in raw):
+        raise ValueError(f"'{what}' must hold numbers only")
+    if not all(math.isfinite(v) and v >= 0 for v in raw):
+        raise ValueError(f"'{what}' must hold finite numbers >= 0")
+    return tuple(float(v) for v in raw)
+
+
+def parse_family(raw: Any, ptype: str, index: int, source: str) -> Family:
+    """One ``[[lookup.<ptype>]]`` table.
+
+    Raises:
+        ShrinkfoldError: naming ``source``, the table and the field.
+    """
+    where = f"{source}: [[lookup.{ptype}]] {index + 1}"
+    if not isinstance(raw, dict):
+        raise ShrinkfoldError(f"{where}: must be a table")
+    try:
+        label = str(raw.get("label", f"{ptype} family {index + 1}"))
+        template = raw.get("pattern")
+        if not isinstance(template, dict):
+            raise ValueError("'pattern' must be an inline table (the pattern object)")
+        if template.get("kind") not in KINDS_FOR_TYPE[ptype]:
+            allowed = ", ".join(KINDS_FOR_TYPE[ptype])
+            raise ValueError(f"pattern kind {template.get('kind')!r}: allowed {allowed}")
+        vary = raw.get("vary")
+        if vary not in LENGTH_FIELDS:
+            raise ValueError(f"'vary' {vary!r}: allowed {', '.join(LENGTH_FIELDS)}")
+        values = _floats(raw.get("values"), "values", None)
+        n = len(values)
+        phi = _floats(raw.get("phi"), "phi", n)
+        phi_sim = _floats(raw.get("phi_sim", list(phi)), "phi_sim", n)
+        chord = _floats(raw.get("chord_mm"), "chord_mm", n)
+        if n < 2 or any(b <= a for a, b in itertools.pairwise(phi)):
+            raise ValueError("'phi' must have two or more strictly increasing values")
+        components = raw.get("components", 1)
+        if not isinstance(components, int) or components < 1:
+            raise ValueError("'components' must be an integer >= 1")
+        family = Family(ptype, label, template, vary, values, phi, phi_sim, chord, components)
+        family.pattern(values[0], "top")  # the template must make a valid pattern
+    except ValueError as exc:
+        raise ShrinkfoldError(f"{where}: {exc}") from None
+    except ShrinkfoldError as exc:
+        raise ShrinkfoldError(f"{where}: {exc}") from None
+    return family
+
+
+def parse_lookup(raw: Any, patch_size_mm: float, source: str) -> PatternLookup | None:
+    """The ``[lookup]`` table of a calibration file (None when absent)."""
+    if raw is None:
+        return None
+    if not isinstance(raw, dict):
+        raise ShrinkfoldError(f"{source}: [lookup] must hold [[lookup.one_axis]] tables")
+    unknown = set(raw) - set(KINDS_FOR_TYPE)
+    if unknown:
+        raise ShrinkfoldError(
+            f"{source}: [lookup]: unknown type {sorted(unknown)[0]!r} (one_axis, dual_axis)"
+        )
+    families = {
+        ptype: tuple(parse_family(f, ptype, i, source) for i, f in enumerate(raw.get(ptype, [])))
+        for ptype in KINDS_FOR_TYPE
+    }
+    return PatternLookup(patch_size_mm, families)
+
+
+def toml_value(value: Any) -> str:
+    """One TOML value (inline tables and arrays included) for the files shrinkfold writes."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        text = f"{value:.6g}"
+        return text if any(c in text for c in ".ein") else text + ".0"  # stays a TOML float
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, Mapping):
+        return "{" + ", ".join(f"{k} = {toml_value(v)}" for k, v in value.items()) + "}"
+    if isinstance(value, Sequence):
+        return "[" + ", ".join(toml_value(v) for v in value) + "]"
+    raise TypeError(f"cannot write {value!r} as TOML")
+
+
+def lookup_toml(families: Sequence[Family]) -> str:
+    """The ``[[lookup.<type>]]`` tables of ``families`` (appended to a calibration file)."""
+    lines: list[str] = []
+    for f in families:
+        lines += [
+            f"[[lookup.{f.ptype}]]",
+            f"label = {toml_value(f.label)}",
+            f"pattern = {toml_value(dict(f.template))}",
+            f"vary = {toml_value(f.vary)}",
+            f"components = {f.components}",
+            f"values = {toml_value([round(v, 4) for v in f.values])}",
+            f"phi = {toml_value([round(v, 4) for v in f.phi])}",
+            f"phi_sim = {toml_value([round(v, 4) for v in f.phi_sim])}",
+            f"chord_mm = {toml_value([round(v, 4) for v in f.chord_mm])}",
+            "",
+        ]
+    return "\n".join(lines)

@@ -1,0 +1,398 @@
+"""Closed-loop inverse design (issue 7): adjust each patch's pattern so the simulated fold of the
+whole part comes closer to the target surface.
+
+The open-loop codes give each patch the pattern the lookup predicts for its phi as if it were a
+lone coupon; in the part, neighbours pull on each other at the seams. Each patch p therefore gets
+a *requested* phi psi_p (start: its designed phi), its pattern is the lookup's pattern for psi_p,
+and the loop is a damped Gauss-Newton (Levenberg-Marquardt) iteration on the residuals
+r_p = phi_p(fold) - phi_design_p read by the caliper on the folded part:
+
+* Jacobian: starts diagonal, d phi_p / d psi_p from the lookup family's own simulated curve
+  (phi_sim against the mapped phi it was chosen by: what one coupon already measured), then
+  Broyden rank-one updates from every solve of the loop bring in the seam couplings, without
+  a solve per patch (no finite differences);
+* step: Levenberg-Marquardt on that Jacobian, scaled by alpha, halved until the fold's rms
+  distance to the target falls (each trial one warm-started solve of the new layout's model),
+  psi clamped to what the calibration covers. The rms, not the max: a max is set by one corner
+  and jumps between corners from step to step; the rms follows the whole shape;
+* stop: the tolerance on the max distance, the iteration cap, or no step that helps -- and the
+  result says which, with the figure reached.
+
+Every solve is at the folding temperature, warm-started from the last accepted fold (positions
+moved to the new mesh by their rest position); the build then folds the chosen codes over the
+whole heating ramp, as for any design.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from shrinkfold.sim.mesh import HexMesh, build_mesh
+from shrinkfold.sim.metrics import Distance, fold_distance
+from shrinkfold.sim.model import Material, build_model
+from shrinkfold.sim.output import mid_surface
+from shrinkfold.sim.solver import ShapeMatchingSolver, State
+from shrinkfold.sim.stage import material_from_calibration
+
+from shrinkfold.calibration import Calibration
+from shrinkfold.checks import Check
+from shrinkfold.codes import SIDE_FOR_ORIENTATION, Codes, Patch
+from shrinkfold.errors import ShrinkfoldError, atomic_write_bytes, atomic_write_text
+from shrinkfold.layout import layout_from_codes
+
+Array = NDArray[np.float64]
+Key = tuple[int, int]
+Progress = Callable[[str], None]
+
+
+@dataclass(frozen=True)
+class OptimizeSettings:
+    """Loop and solver settings (mm).
+
+    Attributes:
+        max_iterations: Gauss-Newton steps at most.
+        tolerance_mm: stop when the max Hausdorff distance is at or below it (None: 2 % of the
+            target's diameter, issue 7's target).
+        element_mm: hex edge of the solves.
+        solver_iterations: cap of each warm-started solve.
+        min_step: smallest damping factor tried before giving up on a step.
+    """
+
+    max_iterations: int = 6
+    tolerance_mm: float | None = None
+    element_mm: float = 0.5
+    solver_iterations: int = 3000
+    min_step: float = 0.25
+
+
+@dataclass(frozen=True)
+class FoldEval:
+    """One solve of the whole part: its mesh, fold, caliper phi per patch and target distance."""
+
+    codes: Codes
+    mesh: HexMesh
+    positions: Array
+    phi: Mapping[Key, float]
+    distance: Distance
+    iterations: int
+    converged: bool
+
+    def summary(self) -> dict[str, Any]:
+        return {
+            "hausdorff_mm": {
+                "max": round(self.distance.max_mm, 4),
+                "mean": round(self.distance.mean_mm, 4),
+                "rms": round(self.distance.rms_mm, 4),
+            },
+            "alignment_rms_mm": round(self.distance.alignment_rms_mm, 4),
+            "patches": [
+                {
+                    "row": p.row,
+                    "col": p.col,
+                    "phi_design": round(p.phi, 4),
+                    "phi_predicted": (
+                        round(self.phi[p.key], 4) if np.isfinite(self.phi[p.key]) else None
+                    ),
+                    "pattern": _pattern_text(p),
+                }
+                for p in self.codes.patches
+                if p.key in self.phi
+            ],
+        }
+
+
+@dataclass
+class OptimizeResult:
+    """The optimised codes, the open-loop and final evaluations, and the history."""
+
+    codes: Codes
+    open_loop: FoldEval
+    best: FoldEval
+    tolerance_mm: float
+    reached: bool
+    stop_reason: str
+    seconds: float
+    history: list[dict[str, Any]] = field(default_factory=list)
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "method": "Levenberg-Marquardt on per-patch caliper phi, Jacobian from the lookup's "
+            "transfer map with Broyden updates, steps accepted on the rms distance to the target",
+            "tolerance_mm": round(self.tolerance_mm, 4),
+            "reached_tolerance": self.reached,
+            "stop": self.stop_reason,
+            "seconds": round(self.seconds, 2),
+            "open_loop": self.open_loop.summary(),
+            "optimized": self.best.summary(),
+            "history": self.history,
+        }
+
+
+def _pattern_text(p: Patch) -> str:
+    pat = p.pattern
+    if pat is None or pat.kind == "none":
+        return "none"
+    parts = [pat.kind, f"w {pat.bar_width_mm:g}"]
+    if pat.kind == "bars":
+        parts.append(f"n {pat.count}")
+        if pat.length_mm is not None:
+            parts.append(f"len {pat.length_mm:g}")
+    if pat.arm_length_mm is not None:
+        parts.append(f"arm {pat.arm_length_mm:g}")
+    parts += [f"{k} {v:g}" for k, v in sorted(pat.params.items()) if isinstance(v, int | float)]
+    return " ".join(parts)
+
+
+def tunable(codes: Codes) -> list[Patch]:
+    """The patches the loop adjusts: every curved one (a clipped patch's caliper reads the part
+    of it the outline keeps, as the mapper read its target there)."""
+    return [p for p in codes.patches if p.type != "flat"]
+
+
+def codes_for(codes: Codes, calibration: Calibration, psi: Mapping[Key, float]) -> Codes:
+    """``codes`` with each tunable patch's pattern chosen for its requested phi ``psi``."""
+    if calibration.lookup is None:
+        raise ShrinkfoldError(
+            f"--optimize: calibration '{calibration.name}' has no pattern lookup; "
+            f"make one with shrinkfold calibrate --synthesize"
+        )
+    out = []
+    for p in codes.patches:
+        if p.key in psi:
+            side = SIDE_FOR_ORIENTATION[p.orientation]
+            measured = calibration.measured_family(p.type)  # type: ignore[arg-type]
+            pattern, _ = calibration.lookup.choose(
+                p.type, psi[p.key], side, measured, calibration.curve(p.type).phi_min
+            )
+            p = replace(p, pattern=pattern)
+        out.append(p)
+    return codes.with_patches(out)
+
+
+def sensitivity(calibration: Calibration, patch: Patch, psi: float) -> float:
+    """d phi (simulated) / d psi at ``psi``: the lookup's transfer map between the simulator's
+    phi and the (measurement-mapped) phi the patterns are chosen by."""
+    assert calibration.lookup is not None
+    return calibration.lookup.sim_slope(patch.type, psi)
+
+
+def transfer_positions(old_mesh: HexMesh, old_positions: Array, new_mesh: HexMesh) -> Array:
+    """Warm start on a new mesh: each new vertex moves as the old vertex nearest at rest."""
+    from scipy.spatial import cKDTree
+
+    _, nearest = cKDTree(old_mesh.vertices).query(new_mesh.vertices)
+    moved = old_positions[nearest] - old_mesh.vertices[nearest]
+    return np.asarray(new_mesh.vertices + moved, dtype=np.float64)
+
+
+def fold_part(
+    codes: Codes,
+    calibration: Calibration,
+    material: Material,
+    target: tuple[Array, NDArray[np.int64]],
+    settings: OptimizeSettings,
+    warm: FoldEval | None,
+) -> FoldEval:
+    """Solve the whole part at the folding temperature and measure it against the target."""
+    from shrinkfold.sim.caliper import read_patch
+
+    mesh = build_mesh(layout_from_codes(codes), settings.element_mm)
+    solver = ShapeMatchingSolver(build_model(mesh, material))
+    rotations, _ = solver.local(mesh.vertices)
+    reference = solver.gradient_norm(mesh.vertices, rotations)
+    start = mesh.vertices if warm is None else transfer_positions(warm.mesh, warm.positions, mesh)
+    result = solver.solve(
+        State(start),
+        max_iterations=settings.solver_iterations,
+        tol=1e-6,
+        grad_reference=reference,
+    )
+    positions = result.state.positions
+    phi = {
+        p.key: read_patch(
+            mesh, positions, p.center_mm, codes.patch_size_mm, p.axis_deg, p.type == "dual_axis"
+        ).phi
+        for p in tunable(codes)
+    }
+    used, tris = mid_surface(mesh)
+    distance = fold_distance(positions[used], tris, target[0], target[1])
+    return FoldEval(
+        codes, mesh, positions, phi, distance, result.iterations, bool(result.converged)
+    )
+
+
+def optimize(
+    codes: Codes,
+    calibration: Calibration,
+    target: tuple[Array, NDArray[np.int64]],
+    settings: OptimizeSettings,
+    progress: Progress,
+) -> OptimizeResult:
+    """Run the loop from ``codes`` (patterns assigned open-loop) against ``target`` (V, F) mm.
+
+    Raises:
+        ShrinkfoldError: no tunable patch, or a calibration without a lookup.
+    """
+    started = time.monotonic()
+    patches = tunable(codes)
+    if not patches:
+        raise ShrinkfoldError("--optimize: the design has no curved patch to adjust")
+    V, _ = target
+    diameter = float(np.linalg.norm(V.max(axis=0)[:2] - V.min(axis=0)[:2]))
+    tol = settings.tolerance_mm if settings.tolerance_mm is not None else 0.02 * diameter
+    material = material_from_calibration(calibration, codes)
+    keys = [p.key for p in patches]
+    design = np.array([p.phi for p in patches])
+    lo = np.array([calibration.curve(p.type).phi_min for p in patches])
+    hi = np.array([calibration.curve(p.type).phi_max for p in patches])
+
+    def evaluate(psi: Array, warm: FoldEval | None) -> tuple[FoldEval, Array]:
+        ev = fold_part(
+            codes_for(codes, calibration, dict(zip(keys, psi.tolist(), strict=True))),
+            calibration,
+            material,
+            target,
+            settings,
+            warm,
+        )
+        return ev, np.array([ev.phi[k] for k in keys]) - design
+
+    psi = design.copy()
+    best, residual = evaluate(psi, None)
+    open_loop = best
+    # a rim patch the outline leaves too little of has no caliper reading: it keeps its pattern
+    readable = np.isfinite(residual)
+    residual = np.where(readable, residual, 0.0)
+    # Jacobian d residual / d psi: the lookup's own slopes to start, then Broyden rank-one
+    # updates from every solve, which is how the seam couplings enter
+    jac = np.diag(
+        [sensitivity(calibration, p, float(v)) for p, v in zip(patches, psi, strict=True)]
+    )
+    history = [_record(0, best, 1.0, started)]
+    progress(_line(0, best, settings.max_iterations))
+    reason = "iteration cap"
+    for it in range(1, settings.max_iterations + 1):
+        if best.distance.max_mm <= tol:
+            reason = "tolerance reached"
+            break
+        normal = jac.T @ jac
+        damping = 1e-3 * np.diag(np.diag(normal)) + 1e-9 * np.eye(len(psi))
+        step = np.where(readable, -np.linalg.solve(normal + damping, jac.T @ residual), 0.0)
+        alpha, accepted = 1.0, None
+        while alpha >= settings.min_step:
+            trial = np.clip(psi + alpha * step, lo, hi)
+            if readable.any() and not readable.all():
+                # patches the caliper cannot read follow the readable ones' mean correction
+                ratio = float(np.median(trial[readable] / design[readable]))
+                trial = np.where(readable, trial, np.clip(design * ratio, lo, hi))
+            candidate, trial_residual = evaluate(trial, best)
+            trial_residual = np.where(readable & np.isfinite(trial_residual), trial_residual, 0.0)
+            dpsi = trial - psi
+            if float(dpsi @ dpsi) > 1e-12:
+                jac += np.outer(trial_residual - residual - jac @ dpsi, dpsi) / float(dpsi @ dpsi)
+            progress(
+                f"optimize {it}: step {alpha:g}: max {candidate.distance.max_mm:.3f} mm, "
+                f"mean {candidate.distance.mean_mm:.3f} mm, phi error rms "
+                f"{float(np.sqrt(np.mean(trial_residual**2))):.4f} "
+                f"({candidate.iterations} iterations)"
+            )
+            if candidate.distance.rms_mm < best.distance.rms_mm:
+                accepted = (trial, candidate, trial_residual)
+                break
+            alpha /= 2
+        if accepted is None:
+            reason = "no step lowers the rms distance"
+            break
+        psi, best, residual = accepted
+        history.append(_record(it, best, alpha, started))
+        progress(_line(it, best, settings.max_iterations))
+    else:
+        if best.distance.max_mm <= tol:
+            reason = "tolerance reached"
+    return OptimizeResult(
+        codes=best.codes,
+        open_loop=open_loop,
+        best=best,
+        tolerance_mm=tol,
+        reached=best.distance.max_mm <= tol,
+        stop_reason=reason,
+        seconds=time.monotonic() - started,
+        history=history,
+    )
+
+
+def _record(it: int, ev: FoldEval, alpha: float, started: float) -> dict[str, Any]:
+    errors = [ev.phi[p.key] - p.phi for p in tunable(ev.codes) if np.isfinite(ev.phi[p.key])]
+    return {
+        "iteration": it,
+        "step": alpha,
+        "hausdorff_max_mm": round(ev.distance.max_mm, 4),
+        "hausdorff_mean_mm": round(ev.distance.mean_mm, 4),
+        "hausdorff_rms_mm": round(ev.distance.rms_mm, 4),
+        "phi_rms_error": round(float(np.sqrt(np.mean(np.square(errors)))), 4),
+        "solver_iterations": ev.iterations,
+        "converged": ev.converged,
+        "seconds": round(time.monotonic() - started, 2),
+    }
+
+
+def _line(it: int, ev: FoldEval, cap: int) -> str:
+    return (
+        f"optimize {it}/{cap}: max {ev.distance.max_mm:.3f} mm, mean {ev.distance.mean_mm:.3f} mm"
+        f" ({'converged' if ev.converged else 'NOT converged'} in {ev.iterations} iterations)"
+    )
+
+
+def error_map_png(ev: FoldEval, title: str) -> bytes:
+    """The distance to the target on the aligned fold of ``ev`` (blue 0 - red max), PNG."""
+    from shrinkfold.sim.output import png_bytes, render
+
+    _, tris = mid_surface(ev.mesh)
+    dist = ev.distance
+    level = np.clip(dist.vertex_distance / max(dist.max_mm, 1e-9), 0, 1)
+    rgb = np.stack([255 * level, 80 + 60 * (1 - np.abs(2 * level - 1)), 255 * (1 - level)], axis=1)
+    image = render(
+        dist.aligned,
+        tris,
+        rgb[tris].mean(axis=1),
+        title=f"{title}: distance to target, blue 0 - red {dist.max_mm:.2f} mm",
+    )
+    return png_bytes(image)
+
+
+def write_optimization(folder: Path, result: OptimizeResult, name: str) -> list[Check]:
+    """Put the loop's figures into ``metrics.json`` (open-loop and optimised side by side),
+    write both error maps of the loop's solves, and say whether the tolerance was reached."""
+    atomic_write_bytes(
+        folder / "error_map_open_loop.png", error_map_png(result.open_loop, f"{name} open loop")
+    )
+    atomic_write_bytes(
+        folder / "error_map_optimized.png", error_map_png(result.best, f"{name} optimised")
+    )
+    path = folder / "metrics.json"
+    metrics = json.loads(path.read_text(encoding="utf-8")) if path.is_file() else {}
+    metrics["optimization"] = result.to_json()
+    atomic_write_text(path, json.dumps(metrics, indent=1) + "\n")
+    before, after = result.open_loop.distance, result.best.distance
+    detail = (
+        f"max distance {before.max_mm:.3f} -> {after.max_mm:.3f} mm, mean {before.mean_mm:.3f} "
+        f"-> {after.mean_mm:.3f} mm in {len(result.history) - 1} steps, {result.seconds:.0f} s "
+        f"({result.stop_reason})"
+    )
+    if result.reached:
+        return [Check("optimize", True, f"{detail}; tolerance {result.tolerance_mm:.3f} mm")]
+    return [
+        Check(
+            "optimize",
+            False,
+            f"tolerance {result.tolerance_mm:.3f} mm not reached: {detail}",
+            severity="warning",
+        )
+    ]

@@ -1,0 +1,133 @@
+"""Closed-loop inverse design (issue 7) on a small bowl: the loop, its record, its errors."""
+
+from __future__ import annotations
+
+import itertools
+import json
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+from shrinkfold.sim.mesh import build_mesh
+from shrinkfold.sim.optimize import (
+    OptimizeSettings,
+    codes_for,
+    optimize,
+    transfer_positions,
+    tunable,
+)
+
+from shrinkfold.build import BuildOptions, load_source, resolve_calibration
+from shrinkfold.calibration import assign_patterns
+from shrinkfold.codes import Codes
+from shrinkfold.layout import layout_from_codes
+from shrinkfold.surface.mapper import current
+from tests.conftest import ROOT
+
+SMALL_BOWL = ("diameter_mm=18", "depth_mm=2.2", "spacing_mm=1.0")
+
+
+@pytest.fixture(scope="module")
+def small_bowl() -> tuple[Codes, object, tuple[np.ndarray, np.ndarray]]:
+    _, codes = load_source(ROOT / "designs" / "bowl.py", BuildOptions(assignments=SMALL_BOWL))
+    mapping = current()
+    calibration, _ = resolve_calibration(codes, None)
+    codes = assign_patterns(codes, calibration)
+    return codes, calibration, (mapping.surface.vertices, mapping.surface.faces)
+
+
+def test_requested_phi_changes_the_pattern(small_bowl) -> None:  # type: ignore[no-untyped-def]
+    codes, calibration, _ = small_bowl
+    keys = [p.key for p in tunable(codes)]
+    low = codes_for(codes, calibration, {k: 0.07 for k in keys})
+    high = codes_for(codes, calibration, {k: 0.15 for k in keys})
+    for a, b in zip(low.patches, high.patches, strict=True):
+        if a.key in keys:
+            assert a.pattern != b.pattern
+            assert a.phi == b.phi  # the designed phi stays what the surface asks
+
+
+def test_warm_start_moves_vertices_with_their_rest_neighbours() -> None:
+    from shrinkfold.codes import Patch, Pattern
+
+    def coupon(width: float) -> Codes:
+        pattern = Pattern("bars", "bottom", width)
+        return Codes(10.0, (Patch(0, 0, (5, 5), "one_axis", 0.0, 0.24, "up", pattern=pattern),))
+
+    a = build_mesh(layout_from_codes(coupon(1.0)), 0.5)
+    b = build_mesh(layout_from_codes(coupon(2.0)), 0.5)
+    shift = np.array([1.0, -2.0, 3.0])
+    moved = transfer_positions(a, a.vertices + shift, b)
+    assert np.allclose(moved - b.vertices, shift)
+    assert np.allclose(transfer_positions(a, a.vertices, a), a.vertices)
+
+
+def test_loop_lowers_the_distance_and_records_both(small_bowl) -> None:  # type: ignore[no-untyped-def]
+    codes, calibration, target = small_bowl
+    settings = OptimizeSettings(max_iterations=2, tolerance_mm=0.0)
+    result = optimize(codes, calibration, target, settings, lambda _: None)
+    assert not result.reached and result.stop_reason  # 0 mm cannot be reached: it says so
+    rms = [h["hausdorff_rms_mm"] for h in result.history]
+    assert rms[0] == pytest.approx(result.open_loop.distance.rms_mm, abs=1e-4)
+    assert all(b < a for a, b in itertools.pairwise(rms))  # accepted = better
+    assert result.best.distance.rms_mm <= result.open_loop.distance.rms_mm
+    record = result.to_json()
+    assert set(record) >= {"open_loop", "optimized", "history", "reached_tolerance"}
+    for side in ("open_loop", "optimized"):
+        assert len(record[side]["patches"]) == len(tunable(codes))
+    if len(result.history) > 1:  # the optimised codes differ from the open loop's
+        assert result.codes.patches != codes.patches
+
+
+def test_reached_tolerance_stops_at_once(small_bowl) -> None:  # type: ignore[no-untyped-def]
+    codes, calibration, target = small_bowl
+    result = optimize(
+        codes, calibration, target, OptimizeSettings(tolerance_mm=100.0), lambda _: None
+    )
+    assert result.reached and result.stop_reason == "tolerance reached"
+    assert len(result.history) == 1 and result.codes == codes_for(
+        codes, calibration, {p.key: p.phi for p in tunable(codes)}
+    )
+
+
+def test_optimize_needs_a_lookup(small_bowl) -> None:  # type: ignore[no-untyped-def]
+    from shrinkfold.errors import ShrinkfoldError
+
+    codes, calibration, target = small_bowl
+    with pytest.raises(ShrinkfoldError, match="no pattern lookup"):
+        optimize(codes, replace(calibration, lookup=None), target, OptimizeSettings(), print)
+
+
+def test_optimize_cli_errors(cli, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    codes = tmp_path / "c.json"
+    run = cli("codes", ROOT / "designs" / "coupons.py", "-o", codes)
+    assert run.returncode == 0, run.stderr
+    bad = cli("build", codes, "--optimize", sim=True)
+    assert bad.returncode == 1
+    errors = [line for line in bad.stderr.splitlines() if line.startswith("shrinkfold: error:")]
+    assert len(errors) == 1 and errors[0].startswith("shrinkfold: error: --optimize:")
+    assert "no target surface" in errors[0]
+    skipped = cli("build", ROOT / "designs" / "bowl.py", "--optimize", "--skip", "sim")
+    assert skipped.returncode == 1 and "drop 'sim'" in skipped.stderr
+    nothing = cli("optimize", tmp_path / "nowhere")
+    assert nothing.returncode == 1 and "not a build folder" in nothing.stderr
+
+
+def test_optimize_command_rebuilds_the_folder(cli, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    out = tmp_path / "bowl"
+    args = [f"--set={a}" for a in SMALL_BOWL]
+    run = cli("build", ROOT / "designs" / "bowl.py", "-o", out, *args, "--skip", "sim,masks")
+    assert run.returncode == 0, run.stderr
+    again = cli("optimize", out)
+    assert again.returncode == 0, again.stderr
+    metrics = json.loads((out / "metrics.json").read_text())
+    opt = metrics["optimization"]
+    assert opt["open_loop"]["hausdorff_mm"]["rms"] >= opt["optimized"]["hausdorff_mm"]["rms"]
+    assert (out / "error_map_open_loop.png").is_file() and (out / "error_map.png").is_file()
+    check = json.loads((out / "check.json").read_text())
+    assert any(c["name"] == "optimize" for c in check["checks"])
+    assert "masks" not in {p.name for p in out.iterdir()}  # the recorded --skip is kept
+    report = (out / "report.html").read_text()
+    assert 'id="optimization"' in report
+    assert "open loop: distance to the target" in report and "optimised: distance" in report
