@@ -16,7 +16,8 @@ r_p = phi_p(fold) - phi_design_p read by the caliper on the folded part:
   psi clamped to what the calibration covers. The rms, not the max: a max is set by one corner
   and jumps between corners from step to step; the rms follows the whole shape;
 * stop: the tolerance on the max distance, the iteration cap, or no step that helps -- and the
-  result says which, with the figure reached.
+  result says which, with the figure reached. Every trial is a full fold, so the result is the
+  one of all folds the loop made that is closest to the target by the max distance.
 
 Every solve is at the folding temperature, warm-started from the last accepted fold (positions
 moved to the new mesh by their rest position); the build then folds the chosen codes over the
@@ -265,8 +266,8 @@ def optimize(
         return ev, np.array([ev.phi[k] for k in keys]) - design
 
     psi = design.copy()
-    best, residual = evaluate(psi, None)
-    open_loop = best
+    current, residual = evaluate(psi, None)
+    open_loop = chosen = current
     # a rim patch the outline leaves too little of has no caliper reading: it keeps its pattern
     readable = np.isfinite(residual)
     residual = np.where(readable, residual, 0.0)
@@ -275,12 +276,11 @@ def optimize(
     jac = np.diag(
         [sensitivity(calibration, p, float(v)) for p, v in zip(patches, psi, strict=True)]
     )
-    history = [_record(0, best, 1.0, started)]
-    progress(_line(0, best, settings.max_iterations))
+    history = [_record(0, current, 1.0, started)]
+    progress(_line(0, current, settings.max_iterations))
     reason = "iteration cap"
     for it in range(1, settings.max_iterations + 1):
-        if best.distance.max_mm <= tol:
-            reason = "tolerance reached"
+        if chosen.distance.max_mm <= tol:
             break
         normal = jac.T @ jac
         damping = 1e-3 * np.diag(np.diag(normal)) + 1e-9 * np.eye(len(psi))
@@ -292,7 +292,7 @@ def optimize(
                 # patches the caliper cannot read follow the readable ones' mean correction
                 ratio = float(np.median(trial[readable] / design[readable]))
                 trial = np.where(readable, trial, np.clip(design * ratio, lo, hi))
-            candidate, trial_residual = evaluate(trial, best)
+            candidate, trial_residual = evaluate(trial, current)
             trial_residual = np.where(readable & np.isfinite(trial_residual), trial_residual, 0.0)
             dpsi = trial - psi
             if float(dpsi @ dpsi) > 1e-12:
@@ -303,26 +303,27 @@ def optimize(
                 f"{float(np.sqrt(np.mean(trial_residual**2))):.4f} "
                 f"({candidate.iterations} iterations)"
             )
-            if candidate.distance.rms_mm < best.distance.rms_mm:
+            # every trial is a full fold: the result is the one closest by the max distance
+            if candidate.distance.max_mm < chosen.distance.max_mm:
+                chosen = candidate
+            if candidate.distance.rms_mm < current.distance.rms_mm:
                 accepted = (trial, candidate, trial_residual)
                 break
             alpha /= 2
         if accepted is None:
             reason = "no step lowers the rms distance"
             break
-        psi, best, residual = accepted
-        history.append(_record(it, best, alpha, started))
-        progress(_line(it, best, settings.max_iterations))
-    else:
-        if best.distance.max_mm <= tol:
-            reason = "tolerance reached"
+        psi, current, residual = accepted
+        history.append(_record(it, current, alpha, started))
+        progress(_line(it, current, settings.max_iterations))
+    reached = chosen.distance.max_mm <= tol
     return OptimizeResult(
-        codes=best.codes,
+        codes=chosen.codes,
         open_loop=open_loop,
-        best=best,
+        best=chosen,
         tolerance_mm=tol,
-        reached=best.distance.max_mm <= tol,
-        stop_reason=reason,
+        reached=reached,
+        stop_reason="tolerance reached" if reached else reason,
         seconds=time.monotonic() - started,
         history=history,
     )

@@ -71,7 +71,9 @@ def test_loop_lowers_the_distance_and_records_both(small_bowl) -> None:  # type:
     rms = [h["hausdorff_rms_mm"] for h in result.history]
     assert rms[0] == pytest.approx(result.open_loop.distance.rms_mm, abs=1e-4)
     assert all(b < a for a, b in itertools.pairwise(rms))  # accepted = better
-    assert result.best.distance.rms_mm <= result.open_loop.distance.rms_mm
+    # the result is the fold of all the loop made that is closest by the max distance
+    assert result.best.distance.max_mm <= result.open_loop.distance.max_mm
+    assert result.best.distance.max_mm <= min(h["hausdorff_max_mm"] for h in result.history) + 1e-4
     record = result.to_json()
     assert set(record) >= {"open_loop", "optimized", "history", "reached_tolerance"}
     for side in ("open_loop", "optimized"):
@@ -123,7 +125,7 @@ def test_optimize_command_rebuilds_the_folder(cli, tmp_path: Path) -> None:  # t
     assert again.returncode == 0, again.stderr
     metrics = json.loads((out / "metrics.json").read_text())
     opt = metrics["optimization"]
-    assert opt["open_loop"]["hausdorff_mm"]["rms"] >= opt["optimized"]["hausdorff_mm"]["rms"]
+    assert opt["open_loop"]["hausdorff_mm"]["max"] >= opt["optimized"]["hausdorff_mm"]["max"]
     assert (out / "error_map_open_loop.png").is_file() and (out / "error_map.png").is_file()
     check = json.loads((out / "check.json").read_text())
     assert any(c["name"] == "optimize" for c in check["checks"])
