@@ -60,7 +60,7 @@ class OptimizeSettings:
     Attributes:
         max_iterations: Gauss-Newton steps at most.
         tolerance_mm: stop when the max Hausdorff distance is at or below it (None: 2 % of the
-            target's diameter, issue 7's target).
+            target's diameter seen from above, issue 7's target).
         element_mm: hex edge of the solves.
         solver_iterations: cap of each warm-started solve.
         min_step: smallest damping factor tried before giving up on a step.
@@ -184,6 +184,15 @@ def sensitivity(calibration: Calibration, patch: Patch, psi: float) -> float:
     return calibration.lookup.sim_slope(patch.type, psi)
 
 
+def target_diameter(vertices: Array) -> float:
+    """The target's diameter: its largest extent seen from above (mm), over its convex hull."""
+    from scipy.spatial import ConvexHull
+
+    xy = vertices[:, :2]
+    hull = xy[ConvexHull(xy).vertices]
+    return float(np.max(np.linalg.norm(hull[:, None, :] - hull[None, :, :], axis=2)))
+
+
 def transfer_positions(old_mesh: HexMesh, old_positions: Array, new_mesh: HexMesh) -> Array:
     """Warm start on a new mesh: each new vertex moves as the old vertex nearest at rest."""
     from scipy.spatial import cKDTree
@@ -246,7 +255,7 @@ def optimize(
     if not patches:
         raise ShrinkfoldError("--optimize: the design has no curved patch to adjust")
     V, _ = target
-    diameter = float(np.linalg.norm(V.max(axis=0)[:2] - V.min(axis=0)[:2]))
+    diameter = target_diameter(V)
     tol = settings.tolerance_mm if settings.tolerance_mm is not None else 0.02 * diameter
     material = material_from_calibration(calibration, codes)
     keys = [p.key for p in patches]

@@ -48,6 +48,16 @@ def test_requested_phi_changes_the_pattern(small_bowl) -> None:  # type: ignore[
             assert a.phi == b.phi  # the designed phi stays what the surface asks
 
 
+def test_target_diameter_is_the_largest_extent_from_above() -> None:
+    from shrinkfold.sim.optimize import target_diameter
+
+    t = np.linspace(0, 2 * np.pi, 200, endpoint=False)
+    disk = np.stack([13.5 * np.cos(t), 13.5 * np.sin(t), np.zeros_like(t)], axis=1)
+    assert target_diameter(disk) == pytest.approx(27.0, rel=1e-3)
+    box = np.array([[0, 0, 0], [40, 0, 1], [40, 30, 2], [0, 30, 0]], dtype=float)
+    assert target_diameter(box) == pytest.approx(50.0)
+
+
 def test_warm_start_moves_vertices_with_their_rest_neighbours() -> None:
     from shrinkfold.codes import Patch, Pattern
 
