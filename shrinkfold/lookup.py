@@ -200,13 +200,26 @@ class PatternLookup:
         return PatternLookup(patch_size_mm, out)
 
     def choose(
-        self, ptype: str, phi: float, side: str, measured: Family | None, uncoated_phi: float
+        self,
+        ptype: str,
+        phi: float,
+        side: str,
+        measured: Family | None,
+        uncoated_phi: float,
+        prefer: str | None = None,
     ) -> tuple[Pattern, Family | None]:
-        """The pattern for ``phi`` (the module's choice rule) and the family it came from."""
+        """The pattern for ``phi`` (the module's choice rule) and the family it came from.
+
+        ``prefer`` names a family that goes first wherever it covers phi (the closed loop
+        tries each family this way; the open-loop rule has none).
+        """
         families = ([measured] if measured is not None else []) + list(self.families[ptype])
         covering = [f for f in families if f.covers(phi)]
         if covering:
-            fam = min(covering, key=lambda f: _rank(f, f.value_for(phi), self.patch_size_mm))
+            fam = min(
+                covering,
+                key=lambda f: (f.label != prefer, *_rank(f, f.value_for(phi), self.patch_size_mm)),
+            )
             return fam.pattern(fam.value_for(phi), side), fam
         best: tuple[float, Family | None] = (abs(phi - uncoated_phi), None)
         for fam in families:

@@ -7,6 +7,8 @@ a *requested* phi psi_p (start: its designed phi), its pattern is the lookup's p
 and the loop is a damped Gauss-Newton (Levenberg-Marquardt) iteration on the residuals
 r_p = phi_p(fold) - phi_design_p read by the caliper on the folded part:
 
+* family: the lookup's choice of family per patch is discrete, so the loop first folds the
+  open-loop codes once with each other covering family put first, and starts from the closest;
 * Jacobian: starts diagonal, d phi_p / d psi_p from the lookup family's own simulated curve
   (phi_sim against the mapped phi it was chosen by: what one coupon already measured), then
   Broyden rank-one updates from every solve of the loop bring in the seam couplings, without
@@ -121,6 +123,8 @@ class OptimizeResult:
     stop_reason: str
     seconds: float
     history: list[dict[str, Any]] = field(default_factory=list)
+    start_family: str | None = None
+    families_tried: list[dict[str, Any]] = field(default_factory=list)
 
     def to_json(self) -> dict[str, Any]:
         return {
@@ -130,6 +134,8 @@ class OptimizeResult:
             "reached_tolerance": self.reached,
             "stop": self.stop_reason,
             "seconds": round(self.seconds, 2),
+            "families_tried": self.families_tried,
+            "start_family": self.start_family,
             "open_loop": self.open_loop.summary(),
             "optimized": self.best.summary(),
             "history": self.history,
@@ -157,8 +163,11 @@ def tunable(codes: Codes) -> list[Patch]:
     return [p for p in codes.patches if p.type != "flat"]
 
 
-def codes_for(codes: Codes, calibration: Calibration, psi: Mapping[Key, float]) -> Codes:
-    """``codes`` with each tunable patch's pattern chosen for its requested phi ``psi``."""
+def codes_for(
+    codes: Codes, calibration: Calibration, psi: Mapping[Key, float], prefer: str | None = None
+) -> Codes:
+    """``codes`` with each tunable patch's pattern chosen for its requested phi ``psi`` (the
+    family ``prefer`` first where it covers)."""
     if calibration.lookup is None:
         raise ShrinkfoldError(
             f"--optimize: calibration '{calibration.name}' has no pattern lookup; "
@@ -170,7 +179,7 @@ def codes_for(codes: Codes, calibration: Calibration, psi: Mapping[Key, float]) 
             side = SIDE_FOR_ORIENTATION[p.orientation]
             measured = calibration.measured_family(p.type)  # type: ignore[arg-type]
             pattern, _ = calibration.lookup.choose(
-                p.type, psi[p.key], side, measured, calibration.curve(p.type).phi_min
+                p.type, psi[p.key], side, measured, calibration.curve(p.type).phi_min, prefer
             )
             p = replace(p, pattern=pattern)
         out.append(p)
@@ -182,6 +191,32 @@ def sensitivity(calibration: Calibration, patch: Patch, psi: float) -> float:
     phi and the (measurement-mapped) phi the patterns are chosen by."""
     assert calibration.lookup is not None
     return calibration.lookup.sim_slope(patch.type, psi)
+
+
+def alternative_families(calibration: Calibration, patches: list[Patch]) -> list[str]:
+    """Labels of the lookup families that cover some patch's designed phi but are not what
+    the open-loop rule picks there (the alternatives worth one fold each)."""
+    assert calibration.lookup is not None
+    out: list[str] = []
+    for p in patches:
+        side = SIDE_FOR_ORIENTATION[p.orientation]
+        measured = calibration.measured_family(p.type)  # type: ignore[arg-type]
+        _, picked = calibration.lookup.choose(
+            p.type, p.phi, side, measured, calibration.curve(p.type).phi_min
+        )
+        for fam in calibration.lookup.families[p.type]:
+            if fam.covers(p.phi) and fam is not picked and fam.label not in out:
+                out.append(fam.label)
+    return out
+
+
+def _distance_json(ev: FoldEval) -> dict[str, float]:
+    d = ev.distance
+    return {
+        "hausdorff_max_mm": round(d.max_mm, 4),
+        "hausdorff_mean_mm": round(d.mean_mm, 4),
+        "hausdorff_rms_mm": round(d.rms_mm, 4),
+    }
 
 
 def target_diameter(vertices: Array) -> float:
@@ -263,9 +298,11 @@ def optimize(
     lo = np.array([calibration.curve(p.type).phi_min for p in patches])
     hi = np.array([calibration.curve(p.type).phi_max for p in patches])
 
+    prefer: str | None = None
+
     def evaluate(psi: Array, warm: FoldEval | None) -> tuple[FoldEval, Array]:
         ev = fold_part(
-            codes_for(codes, calibration, dict(zip(keys, psi.tolist(), strict=True))),
+            codes_for(codes, calibration, dict(zip(keys, psi.tolist(), strict=True)), prefer),
             calibration,
             material,
             target,
@@ -277,6 +314,23 @@ def optimize(
     psi = design.copy()
     current, residual = evaluate(psi, None)
     open_loop = chosen = current
+    # the family is a discrete choice the phi loop cannot make: fold the open-loop codes once
+    # with each other family first where it covers, and start from the closest (by rms)
+    tried: list[dict[str, Any]] = [{"family": None, **_distance_json(current)}]
+    start: tuple[str | None, FoldEval, Array] = (None, current, residual)
+    for label in alternative_families(calibration, patches):
+        prefer = label
+        alt, alt_residual = evaluate(psi, None)
+        tried.append({"family": label, **_distance_json(alt)})
+        progress(
+            f"optimize 0: '{label}' first: max {alt.distance.max_mm:.3f} mm, "
+            f"mean {alt.distance.mean_mm:.3f} mm ({alt.iterations} iterations)"
+        )
+        if alt.distance.max_mm < chosen.distance.max_mm:
+            chosen = alt
+        if alt.distance.rms_mm < start[1].distance.rms_mm:
+            start = (label, alt, alt_residual)
+    prefer, current, residual = start
     # a rim patch the outline leaves too little of has no caliper reading: it keeps its pattern
     readable = np.isfinite(residual)
     residual = np.where(readable, residual, 0.0)
@@ -335,6 +389,8 @@ def optimize(
         stop_reason="tolerance reached" if reached else reason,
         seconds=time.monotonic() - started,
         history=history,
+        start_family=start[0],
+        families_tried=tried,
     )
 
 

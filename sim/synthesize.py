@@ -81,10 +81,17 @@ DEFAULT_FAMILIES: Final[tuple[FamilySpec, ...]] = (
     ),
     FamilySpec(
         "dual_axis",
-        "islands",
+        "islands, 2 mm pitch",
         {"kind": "dots", "params": {"pitch_mm": 2.0}},
         "bar_width_mm",
         (0.5, 0.75, 1.0, 1.25, 1.5),
+    ),
+    FamilySpec(
+        "dual_axis",
+        "islands, 3 mm pitch",
+        {"kind": "dots", "params": {"pitch_mm": 3.0}},
+        "bar_width_mm",
+        (0.5, 0.75, 1.0, 1.5, 2.0, 2.5),
     ),
 )
 

@@ -88,8 +88,8 @@ def test_loop_lowers_the_distance_and_records_both(small_bowl) -> None:  # type:
     assert set(record) >= {"open_loop", "optimized", "history", "reached_tolerance"}
     for side in ("open_loop", "optimized"):
         assert len(record[side]["patches"]) == len(tunable(codes))
-    if len(result.history) > 1:  # the optimised codes differ from the open loop's
-        assert result.codes.patches != codes.patches
+    if result.best is not result.open_loop:  # then the optimised codes differ from it
+        assert result.codes.patches != result.open_loop.codes.patches
 
 
 def test_reached_tolerance_stops_at_once(small_bowl) -> None:  # type: ignore[no-untyped-def]
@@ -143,3 +143,21 @@ def test_optimize_command_rebuilds_the_folder(cli, tmp_path: Path) -> None:  # t
     report = (out / "report.html").read_text()
     assert 'id="optimization"' in report
     assert "open loop: distance to the target" in report and "optimised: distance" in report
+
+
+def test_family_alternatives_are_the_other_covering_families(small_bowl) -> None:  # type: ignore[no-untyped-def]
+    from shrinkfold.sim.optimize import alternative_families
+
+    codes, calibration, _ = small_bowl
+    labels = alternative_families(calibration, tunable(codes))
+    for label in labels:
+        fams = [f for f in calibration.lookup.families["dual_axis"] if f.label == label]
+        assert fams and any(f.covers(p.phi) for f in fams for p in tunable(codes))
+    # preferring one makes the patches it covers use it
+    for label in labels:
+        keys = [p.key for p in tunable(codes)]
+        preferred = codes_for(codes, calibration, {p.key: p.phi for p in tunable(codes)}, label)
+        fam = next(f for f in calibration.lookup.families["dual_axis"] if f.label == label)
+        for p in preferred.patches:
+            if p.key in keys and fam.covers(p.phi):
+                assert p.pattern is not None and p.pattern.kind == fam.template["kind"]
