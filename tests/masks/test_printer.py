@@ -285,7 +285,12 @@ def test_ctrl_c_blanks_first_then_stops_motion(
                 data = json.dumps(doc).encode()
             dst.writestr(name, data)
     proc = subprocess.Popen(
-        print_cmd(slow, board, rec, "--log", str(log), "--quiet"), stderr=subprocess.PIPE, text=True
+        print_cmd(slow, board, rec, "--log", str(log), "--quiet"),
+        stderr=subprocess.PIPE,
+        text=True,
+        # as from a terminal: a runner that started us in the background (a non-interactive
+        # shell's `cmd &`) leaves SIGINT ignored, and an ignored signal is inherited
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline and not (log.exists() and '"exposure_on"' in log.read_text()):
