@@ -29,7 +29,7 @@ import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Final, Literal
+from typing import Any, Final, Literal, cast
 
 import numpy as np
 
@@ -213,16 +213,30 @@ class Calibration:
         curve = self.curves[patch.type]
         if patch.phi <= curve.phi_min:
             return NO_PATTERN
-        side = SIDE_FOR_ORIENTATION[patch.orientation]
         if self.lookup is not None:
-            pattern, _ = self.lookup.choose(
-                patch.type, patch.phi, side, self.measured_family(patch.type), curve.phi_min
-            )
-            return pattern
+            return self.lookup_pattern(patch, patch.phi)[0]
+        side = SIDE_FOR_ORIENTATION[patch.orientation]
         width = round(curve.bar_width(patch.phi), 3)
         if patch.type == "one_axis":
             return Pattern(kind="bars", side=side, bar_width_mm=width, count=3)
         return Pattern(kind="cross", side=side, bar_width_mm=width)
+
+    def lookup_pattern(
+        self, patch: Patch, phi: float, prefer: str | None = None
+    ) -> tuple[Pattern, Family | None]:
+        """The lookup's pattern for ``patch`` at caliper ``phi`` (its side from the patch's
+        orientation, the measured family included) and the family it came from."""
+        if self.lookup is None:
+            raise ShrinkfoldError(f"calibration '{self.name}' has no pattern lookup")
+        ptype = cast(CurveType, patch.type)
+        return self.lookup.choose(
+            ptype,
+            phi,
+            SIDE_FOR_ORIENTATION[patch.orientation],
+            self.measured_family(ptype),
+            self.curves[ptype].phi_min,
+            prefer,
+        )
 
     def measured_family(self, ptype: CurveType) -> Family | None:
         """The paper's pattern (three bars / a cross) as a lookup family, over the printable

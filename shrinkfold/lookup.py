@@ -68,6 +68,23 @@ def set_field(obj: dict[str, Any], name: str, value: Any) -> None:
         obj[head] = value
 
 
+def with_field(pattern: Mapping[str, Any], name: str, value: Any) -> dict[str, Any]:
+    """A copy of a pattern JSON object with one (possibly dotted) field set."""
+    out = copy.deepcopy(dict(pattern))
+    set_field(out, name, value)
+    return out
+
+
+def scale_lengths(pattern: Mapping[str, Any], scale: float, keep: str) -> dict[str, Any]:
+    """A copy of a pattern JSON object with every length but ``keep`` times ``scale`` (mm,
+    rounded to 0.1 um)."""
+    out = copy.deepcopy(dict(pattern))
+    for name in LENGTH_FIELDS:
+        if name != keep and (v := get_field(out, name)) is not None:
+            set_field(out, name, round(float(v) * scale, 4))
+    return out
+
+
 def min_feature_mm(pattern: Mapping[str, Any], patch_size_mm: float) -> float:
     """The smallest resin feature or gap of a pattern JSON object, mm (what the 0.5 mm rule
     judges): widths, dashes and the gaps between dashes, bars and islands."""
@@ -127,8 +144,7 @@ class Family:
         return float(np.interp(phi, self.phi, self.values))
 
     def pattern_json(self, value: float, side: str) -> dict[str, Any]:
-        obj = copy.deepcopy(dict(self.template))
-        set_field(obj, self.vary, round(float(value), 3))
+        obj = with_field(self.template, self.vary, round(float(value), 3))
         obj["side"] = side
         return obj
 
@@ -139,14 +155,10 @@ class Family:
         """This family on patches ``scale`` times the size: same bend radius per sample (the
         calibration's patch-size rule); samples whose features fall below 0.5 mm are dropped.
         None when none is left."""
-        template = copy.deepcopy(dict(self.template))
-        for name in LENGTH_FIELDS:
-            if name != self.vary and (v := get_field(template, name)) is not None:
-                set_field(template, name, float(v) * scale)
+        template = scale_lengths(self.template, scale, self.vary)
         keep = []
         for value, phi, chord in zip(self.values, self.phi, self.chord_mm, strict=True):
-            probe = copy.deepcopy(template)
-            set_field(probe, self.vary, value * scale)
+            probe = with_field(template, self.vary, value * scale)
             if min_feature_mm(probe, patch_size_mm) >= MIN_FEATURE_MM - 1e-9:
                 keep.append((value * scale, rescale_phi(phi, chord, thickness_mm, scale), chord))
         if len(keep) < 2:

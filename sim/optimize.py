@@ -42,11 +42,11 @@ from shrinkfold.sim.metrics import Distance, fold_distance
 from shrinkfold.sim.model import Material, build_model
 from shrinkfold.sim.output import mid_surface
 from shrinkfold.sim.solver import ShapeMatchingSolver, State
-from shrinkfold.sim.stage import material_from_calibration
+from shrinkfold.sim.stage import error_map_png, hausdorff_json, material_from_calibration
 
 from shrinkfold.calibration import Calibration
 from shrinkfold.checks import Check
-from shrinkfold.codes import SIDE_FOR_ORIENTATION, Codes, Patch
+from shrinkfold.codes import Codes, Patch
 from shrinkfold.errors import ShrinkfoldError, atomic_write_bytes, atomic_write_text
 from shrinkfold.layout import layout_from_codes
 
@@ -89,11 +89,7 @@ class FoldEval:
 
     def summary(self) -> dict[str, Any]:
         return {
-            "hausdorff_mm": {
-                "max": round(self.distance.max_mm, 4),
-                "mean": round(self.distance.mean_mm, 4),
-                "rms": round(self.distance.rms_mm, 4),
-            },
+            "hausdorff_mm": hausdorff_json(self.distance),
             "alignment_rms_mm": round(self.distance.alignment_rms_mm, 4),
             "patches": [
                 {
@@ -176,12 +172,7 @@ def codes_for(
     out = []
     for p in codes.patches:
         if p.key in psi:
-            side = SIDE_FOR_ORIENTATION[p.orientation]
-            measured = calibration.measured_family(p.type)  # type: ignore[arg-type]
-            pattern, _ = calibration.lookup.choose(
-                p.type, psi[p.key], side, measured, calibration.curve(p.type).phi_min, prefer
-            )
-            p = replace(p, pattern=pattern)
+            p = replace(p, pattern=calibration.lookup_pattern(p, psi[p.key], prefer)[0])
         out.append(p)
     return codes.with_patches(out)
 
@@ -199,11 +190,7 @@ def alternative_families(calibration: Calibration, patches: list[Patch]) -> list
     assert calibration.lookup is not None
     out: list[str] = []
     for p in patches:
-        side = SIDE_FOR_ORIENTATION[p.orientation]
-        measured = calibration.measured_family(p.type)  # type: ignore[arg-type]
-        _, picked = calibration.lookup.choose(
-            p.type, p.phi, side, measured, calibration.curve(p.type).phi_min
-        )
+        _, picked = calibration.lookup_pattern(p, p.phi)
         for fam in calibration.lookup.families[p.type]:
             if fam.covers(p.phi) and fam is not picked and fam.label not in out:
                 out.append(fam.label)
@@ -211,12 +198,8 @@ def alternative_families(calibration: Calibration, patches: list[Patch]) -> list
 
 
 def _distance_json(ev: FoldEval) -> dict[str, float]:
-    d = ev.distance
-    return {
-        "hausdorff_max_mm": round(d.max_mm, 4),
-        "hausdorff_mean_mm": round(d.mean_mm, 4),
-        "hausdorff_rms_mm": round(d.rms_mm, 4),
-    }
+    """The history's flat figures: ``hausdorff_max_mm``, ``_mean_mm``, ``_rms_mm``."""
+    return {f"hausdorff_{k}_mm": v for k, v in hausdorff_json(ev.distance).items()}
 
 
 def target_diameter(vertices: Array) -> float:
@@ -399,9 +382,7 @@ def _record(it: int, ev: FoldEval, alpha: float, started: float) -> dict[str, An
     return {
         "iteration": it,
         "step": alpha,
-        "hausdorff_max_mm": round(ev.distance.max_mm, 4),
-        "hausdorff_mean_mm": round(ev.distance.mean_mm, 4),
-        "hausdorff_rms_mm": round(ev.distance.rms_mm, 4),
+        **_distance_json(ev),
         "phi_rms_error": round(float(np.sqrt(np.mean(np.square(errors)))), 4),
         "solver_iterations": ev.iterations,
         "converged": ev.converged,
@@ -416,31 +397,19 @@ def _line(it: int, ev: FoldEval, cap: int) -> str:
     )
 
 
-def error_map_png(ev: FoldEval, title: str) -> bytes:
-    """The distance to the target on the aligned fold of ``ev`` (blue 0 - red max), PNG."""
-    from shrinkfold.sim.output import png_bytes, render
-
+def _error_map(ev: FoldEval, title: str) -> bytes:
     _, tris = mid_surface(ev.mesh)
-    dist = ev.distance
-    level = np.clip(dist.vertex_distance / max(dist.max_mm, 1e-9), 0, 1)
-    rgb = np.stack([255 * level, 80 + 60 * (1 - np.abs(2 * level - 1)), 255 * (1 - level)], axis=1)
-    image = render(
-        dist.aligned,
-        tris,
-        rgb[tris].mean(axis=1),
-        title=f"{title}: distance to target, blue 0 - red {dist.max_mm:.2f} mm",
-    )
-    return png_bytes(image)
+    return error_map_png(ev.distance, tris, title)
 
 
 def write_optimization(folder: Path, result: OptimizeResult, name: str) -> list[Check]:
     """Put the loop's figures into ``metrics.json`` (open-loop and optimised side by side),
     write both error maps of the loop's solves, and say whether the tolerance was reached."""
     atomic_write_bytes(
-        folder / "error_map_open_loop.png", error_map_png(result.open_loop, f"{name} open loop")
+        folder / "error_map_open_loop.png", _error_map(result.open_loop, f"{name} open loop")
     )
     atomic_write_bytes(
-        folder / "error_map_optimized.png", error_map_png(result.best, f"{name} optimised")
+        folder / "error_map_optimized.png", _error_map(result.best, f"{name} optimised")
     )
     path = folder / "metrics.json"
     metrics = json.loads(path.read_text(encoding="utf-8")) if path.is_file() else {}

@@ -15,7 +15,7 @@ import os
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -44,6 +44,9 @@ from shrinkfold.profile_data import (
     linear_profile,
     shrink_profile,
 )
+
+if TYPE_CHECKING:  # metrics imports this module (align_rigid)
+    from shrinkfold.sim.metrics import Distance
 
 Array = NDArray[np.float64]
 Progress = Callable[[str], None]
@@ -339,37 +342,46 @@ def run_simulation_stage(
     return metrics
 
 
+def hausdorff_json(dist: Distance) -> dict[str, float]:
+    """``metrics.json``'s ``hausdorff_mm`` object (mm, rounded to 0.1 um)."""
+    return {
+        "max": round(dist.max_mm, 4),
+        "mean": round(dist.mean_mm, 4),
+        "rms": round(dist.rms_mm, 4),
+    }
+
+
+def error_map_png(dist: Distance, tris: NDArray[np.int64], title: str) -> bytes:
+    """The aligned fold coloured by distance to the target (blue 0 - red max), as PNG bytes."""
+    from shrinkfold.sim.output import png_bytes
+
+    level = np.clip(dist.vertex_distance / max(dist.max_mm, 1e-9), 0, 1)
+    # blue (0) -> red (max), per vertex, averaged per triangle
+    rgb_v = np.stack(
+        [255 * level, 80 + 60 * (1 - np.abs(2 * level - 1)), 255 * (1 - level)], axis=1
+    )
+    image = render(
+        dist.aligned,
+        tris,
+        rgb_v[tris].mean(axis=1),
+        title=f"{title}: distance to target, blue 0 - red {dist.max_mm:.2f} mm",
+    )
+    return png_bytes(image)
+
+
 def target_metrics(folder: Path, fold: Fold, target: Path, title: str) -> dict[str, Any]:
     """Hausdorff figures against the target and ``error_map.png``."""
     import trimesh
     from shrinkfold.sim.metrics import fold_distance
-    from shrinkfold.sim.output import png_bytes
 
     loaded: Any = trimesh.load(target, process=False, force="mesh")
     tV = np.asarray(loaded.vertices, dtype=np.float64)
     tF = np.asarray(loaded.faces, dtype=np.int64)
     used, mid_tris = mid_surface(fold.mesh)
     dist = fold_distance(fold.positions[used], mid_tris, tV, tF)
-    scale = max(dist.max_mm, 1e-9)
-    level = np.clip(dist.vertex_distance / scale, 0, 1)
-    # blue (0) -> red (max), per vertex, averaged per triangle
-    rgb_v = np.stack(
-        [255 * level, 80 + 60 * (1 - np.abs(2 * level - 1)), 255 * (1 - level)], axis=1
-    )
-    tri_rgb = rgb_v[mid_tris].mean(axis=1)
-    image = render(
-        dist.aligned,
-        mid_tris,
-        tri_rgb,
-        title=f"{title}: distance to target, blue 0 - red {dist.max_mm:.2f} mm",
-    )
-    atomic_write_bytes(folder / "error_map.png", png_bytes(image))
+    atomic_write_bytes(folder / "error_map.png", error_map_png(dist, mid_tris, title))
     return {
-        "hausdorff_mm": {
-            "max": round(dist.max_mm, 4),
-            "mean": round(dist.mean_mm, 4),
-            "rms": round(dist.rms_mm, 4),
-        },
+        "hausdorff_mm": hausdorff_json(dist),
         "alignment_rms_mm": round(dist.alignment_rms_mm, 4),
         "target": "target.ply",
     }

@@ -22,7 +22,7 @@ from shrinkfold.sim.model import Material
 
 from shrinkfold.codes import parse_pattern
 from shrinkfold.layout import pattern_local
-from shrinkfold.lookup import Family, get_field, min_feature_mm, set_field
+from shrinkfold.lookup import Family, min_feature_mm, scale_lengths, with_field
 from shrinkfold.rules import MIN_FEATURE_MM
 
 #: Element edge of the synthesis coupons, mm: the builds' default, so a part folds as its coupons
@@ -149,18 +149,10 @@ def synthesize(
     families: list[Family] = []
     for spec in specs:
         curve = transfer_curve(rows, spec.ptype)
-        template: dict[str, Any] = {k: v for k, v in spec.template.items()}
-        for name in ("bar_width_mm", "length_mm", "arm_length_mm"):
-            if (v := get_field(template, name)) is not None and name != spec.vary:
-                template[name] = round(float(v) * scale, 4)
-        if isinstance(template.get("params"), dict):
-            template["params"] = {
-                k: round(float(v) * scale, 4) for k, v in template["params"].items()
-            }
+        template = scale_lengths(spec.template, scale, spec.vary)
         samples: list[tuple[float, float, float, float]] = []
         for value in (round(v * scale, 4) for v in spec.values_10mm):
-            probe = {**template, "params": dict(template.get("params", {}))}
-            set_field(probe, spec.vary, value)
+            probe = with_field(template, spec.vary, value)
             if min_feature_mm(probe, patch_size_mm) < MIN_FEATURE_MM - 1e-9:
                 continue
             pattern = parse_pattern({**probe, "side": "bottom"}, f"family '{spec.label}'")
@@ -177,21 +169,17 @@ def synthesize(
             progress(f"synthesize {spec.label}: fewer than two usable members, left out")
             continue
         values, phis, sims, chords = (tuple(c) for c in zip(*samples, strict=True))
-        probe = {**template, "params": dict(template.get("params", {}))}
-        set_field(probe, spec.vary, values[0])
-        if not probe["params"]:
-            probe.pop("params")
         families.append(
             Family(
                 spec.ptype,
                 spec.label,
-                {k: v for k, v in template.items() if v != {}},
+                template,
                 spec.vary,
                 values,
                 phis,
                 sims,
                 chords,
-                components(probe, patch_size_mm),
+                components(with_field(template, spec.vary, values[0]), patch_size_mm),
             )
         )
     return families
