@@ -701,7 +701,8 @@ def _num(x: float) -> float:
     return round(float(x), 6)
 
 
-def _pattern_json(p: Pattern) -> dict[str, Any]:
+def pattern_json(p: Pattern) -> dict[str, Any]:
+    """The CONTRACT pattern object of ``p`` (as in ``codes.json``)."""
     out: dict[str, Any] = {"kind": p.kind}
     if p.kind != "none":
         out["side"] = p.side
@@ -758,7 +759,7 @@ def codes_to_json(codes: Codes) -> dict[str, Any]:
             "clipped": p.clipped,
         }
         if p.pattern is not None:
-            item["pattern"] = _pattern_json(p.pattern)
+            item["pattern"] = pattern_json(p.pattern)
         if p.label is not None:
             item["label"] = p.label
         patches.append(item)

@@ -46,7 +46,7 @@ from shrinkfold.sim.stage import error_map_png, hausdorff_json, material_from_ca
 
 from shrinkfold.calibration import Calibration
 from shrinkfold.checks import Check
-from shrinkfold.codes import Codes, Patch
+from shrinkfold.codes import NO_PATTERN, Codes, Patch, pattern_json
 from shrinkfold.errors import ShrinkfoldError, atomic_write_bytes, atomic_write_text
 from shrinkfold.layout import layout_from_codes
 
@@ -99,7 +99,7 @@ class FoldEval:
                     "phi_predicted": (
                         round(self.phi[p.key], 4) if np.isfinite(self.phi[p.key]) else None
                     ),
-                    "pattern": _pattern_text(p),
+                    "pattern": pattern_json(p.pattern or NO_PATTERN),
                 }
                 for p in self.codes.patches
                 if p.key in self.phi
@@ -136,21 +136,6 @@ class OptimizeResult:
             "optimized": self.best.summary(),
             "history": self.history,
         }
-
-
-def _pattern_text(p: Patch) -> str:
-    pat = p.pattern
-    if pat is None or pat.kind == "none":
-        return "none"
-    parts = [pat.kind, f"w {pat.bar_width_mm:g}"]
-    if pat.kind == "bars":
-        parts.append(f"n {pat.count}")
-        if pat.length_mm is not None:
-            parts.append(f"len {pat.length_mm:g}")
-    if pat.arm_length_mm is not None:
-        parts.append(f"arm {pat.arm_length_mm:g}")
-    parts += [f"{k} {v:g}" for k, v in sorted(pat.params.items()) if isinstance(v, int | float)]
-    return " ".join(parts)
 
 
 def tunable(codes: Codes) -> list[Patch]:
