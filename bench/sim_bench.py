@@ -59,6 +59,12 @@ def main() -> int:
     parser.add_argument(
         "--method", choices=["lbfgs", "anderson"], default=None, help="default: the solver's"
     )
+    parser.add_argument(
+        "--hessian-every",
+        type=int,
+        default=0,
+        help="L-BFGS's H0: 0 = L^-1 (default), k = the projected Hessian refreshed every k steps",
+    )
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
     started = time.perf_counter()
@@ -70,7 +76,11 @@ def main() -> int:
     factor_s = solver.timings["factor"]
     method = {} if args.method is None else {"method": args.method}
     result = solver.solve(
-        State(mesh.vertices), max_iterations=args.max_iterations, tol=1e-6, **method
+        State(mesh.vertices),
+        max_iterations=args.max_iterations,
+        tol=1e-6,
+        hessian_every=args.hessian_every,
+        **method,
     )
     total = time.perf_counter() - started
     z = result.state.positions[:, 2]
@@ -91,6 +101,7 @@ def main() -> int:
         "split_s": {k: round(v, 3) for k, v in result.timings.items()},
         "backend": solver.factor.backend,
         "method": args.method or "default",
+        "hessian_every": args.hessian_every,
     }
     if not args.json:
         for k, v in figures.items():

@@ -23,7 +23,7 @@ from shrinkfold.checks import Check, first_failure, layout_checks, summary
 from shrinkfold.codes import Codes, codes_to_json, parse_codes, read_codes, write_codes
 from shrinkfold.design import run_design_script
 from shrinkfold.errors import ShrinkfoldError, atomic_directory, atomic_write_text
-from shrinkfold.layout import Layout, layout_from_codes, write_layout
+from shrinkfold.layout import Layout, layout_from_codes, place_on_film, write_layout
 
 SURFACE_SUFFIXES: Final = (".stl", ".obj", ".ply", ".step", ".stp", ".brep")
 SKIPPABLE: Final = ("sim", "masks", "report")
@@ -297,6 +297,13 @@ def provenance(source: Path, options: BuildOptions, calibration: Calibration) ->
     }
 
 
+def resolve_patterns(codes: Codes, calibration: Calibration, source: str) -> Codes:
+    """Every missing pattern chosen from phi (the calibration's lookup), and those of clipped
+    patches moved onto the film the outline keeps; explicit patterns stay as written."""
+    chosen = [p.key for p in codes.patches if p.pattern is None]
+    return place_on_film(assign_patterns(codes, calibration, source), chosen)
+
+
 def build(source: Path | str, options: BuildOptions, progress: Progress = _quiet) -> BuildResult:
     """Run the whole chain for SOURCE and write the build folder.
 
@@ -321,7 +328,7 @@ def build(source: Path | str, options: BuildOptions, progress: Progress = _quiet
     name, codes = load_source(source, options)
     out = Path(options.out) if options.out else Path("build") / name
     calibration, checks = resolve_calibration(codes, options.calibration)
-    codes = assign_patterns(codes, calibration, str(source))
+    codes = resolve_patterns(codes, calibration, str(source))
     optimized = None
     if options.optimize:
         codes, optimized = _optimize(source, codes, calibration, options, progress)

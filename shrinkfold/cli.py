@@ -176,8 +176,7 @@ def _cmd_build(args: argparse.Namespace) -> int:
 
 
 def _cmd_codes(args: argparse.Namespace) -> int:
-    from shrinkfold.build import BuildOptions, load_source, resolve_calibration
-    from shrinkfold.calibration import assign_patterns
+    from shrinkfold.build import BuildOptions, load_source, resolve_calibration, resolve_patterns
     from shrinkfold.codes import write_codes
 
     options = BuildOptions(
@@ -185,7 +184,7 @@ def _cmd_codes(args: argparse.Namespace) -> int:
     )
     _, codes = load_source(args.surface, options)
     calibration, _ = resolve_calibration(codes, args.calibration)
-    write_codes(assign_patterns(codes, calibration, str(args.surface)), args.out)
+    write_codes(resolve_patterns(codes, calibration, str(args.surface)), args.out)
     print(args.out)
     return 0
 

@@ -48,6 +48,9 @@ FAMILY_PARAMS: Final[dict[str, tuple[str, ...]]] = {
     "cross": (),
     "dots": ("pitch_mm", "count"),
 }
+#: ``params`` key every drawn kind accepts: the pattern's shift [du, dv] in the patch frame (mm),
+#: set where the outline clips a patch so the pattern lands on the film that is kept.
+OFFSET_PARAM: Final = "offset_mm"
 #: Most parallel bars a one-axis pattern may have (issue 7: the families' bar count is 1-3).
 MAX_BARS: Final = 3
 #: Slack of the family rules, mm: values written at 1e-6 mm resolution must read back valid.
@@ -95,8 +98,9 @@ class Pattern:
         length_mm: bar length; None = through the whole patch.
         arm_length_mm: cross arm length; None = L - 1 mm.
         params: the family parameters: ``dash_mm`` and ``gap_mm`` make bars dashed; ``dots``
-            need ``pitch_mm`` and may give ``count`` (islands per row, odd). Other keys are
-            kept and ignored.
+            need ``pitch_mm`` and may give ``count`` (islands per row, odd); any drawn kind
+            may give ``offset_mm`` [du, dv], its shift in the patch frame. Other keys are kept
+            and ignored.
     """
 
     kind: PatternKind = "none"
@@ -126,6 +130,15 @@ class Pattern:
             ValueError: a ``dots`` pattern without a numeric ``params.pitch_mm``.
         """
         return _param_number(self.params, "pitch_mm") if self.kind == "dots" else None
+
+    @property
+    def offset(self) -> tuple[float, float]:
+        """(du, dv): the pattern's shift in the patch frame (mm), (0, 0) unless
+        ``params.offset_mm`` gives it (see :func:`validate_pattern`)."""
+        value = self.params.get(OFFSET_PARAM)
+        if value is None:
+            return (0.0, 0.0)
+        return (float(value[0]), float(value[1]))
 
 
 NO_PATTERN: Final = Pattern()
@@ -180,6 +193,28 @@ def validate_pattern(pattern: Pattern, patch_size_mm: float | None) -> None:
         ValueError: naming the field (the caller adds file and patch).
     """
     L = patch_size_mm
+    if OFFSET_PARAM in pattern.params:
+        value = pattern.params[OFFSET_PARAM]
+        if (
+            not isinstance(value, list | tuple)
+            or len(value) != 2
+            or not all(
+                isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+                for v in value
+            )
+        ):
+            raise ValueError(
+                f"field 'params.{OFFSET_PARAM}' must be [du, dv], two finite numbers (mm), "
+                f"got {json.dumps(value)}"
+            )
+        # the shift is in the turned patch frame: its centre stays within L / sqrt 2 of the
+        # patch centre whatever the axis (the square's circumscribed circle)
+        reach = L / math.sqrt(2.0) if L is not None else None
+        if reach is not None and math.hypot(*value) > reach + _FAMILY_TOL_MM:
+            raise ValueError(
+                f"field 'params.{OFFSET_PARAM}' {json.dumps(value)} moves the pattern's centre "
+                f"off the {L:g} mm patch (at most {reach:.4g} mm from its centre)"
+            )
     for key in pattern.params:
         owners = [k for k, keys in FAMILY_PARAMS.items() if key in keys]
         if owners and pattern.kind not in owners:
@@ -714,8 +749,17 @@ def pattern_json(p: Pattern) -> dict[str, Any]:
     if p.kind == "cross" and p.arm_length_mm is not None:
         out["arm_length_mm"] = _num(p.arm_length_mm)
     if p.params:  # floats at the file's 1e-6 mm resolution, like every other length
-        out["params"] = {k: _num(v) if isinstance(v, float) else v for k, v in p.params.items()}
+        out["params"] = {k: _param_json(v) for k, v in p.params.items()}
     return out
+
+
+def _param_json(value: Any) -> Any:
+    """A ``params`` value for the file: floats (also inside [du, dv]) at 1e-6 mm."""
+    if isinstance(value, float):
+        return _num(value)
+    if isinstance(value, list | tuple):
+        return [_param_json(v) for v in value]
+    return value
 
 
 def codes_to_json(codes: Codes) -> dict[str, Any]:

@@ -12,7 +12,7 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Final
 
@@ -21,9 +21,18 @@ import numpy as np
 from numpy.typing import NDArray
 
 from shrinkfold.calibration import default_arm_length
-from shrinkfold.codes import Codes, Patch, Pattern, Piece, Side, dash_extent, dots_per_row
+from shrinkfold.codes import (
+    OFFSET_PARAM,
+    Codes,
+    Patch,
+    Pattern,
+    Piece,
+    Side,
+    dash_extent,
+    dots_per_row,
+)
 from shrinkfold.errors import ShrinkfoldError, atomic_write_text
-from shrinkfold.rules import AREA_EPS_MM2, FEATURE_PROBE_MM
+from shrinkfold.rules import AREA_EPS_MM2, FEATURE_PROBE_MM, PATTERN_CLEARANCE_MM
 
 LAYOUT_VERSION: Final = 1
 
@@ -215,15 +224,29 @@ def pattern_local(pattern: Pattern, patch_size_mm: float, axis_deg: float = 0.0)
     (an isotropic array: its x/y grid does not turn with the axis, so it always fits the
     square).
 
+    Every kind is then shifted by ``params.offset_mm`` [du, dv] (patch frame; :func:`
+    place_on_film`); the dashes the shifted square holds are judged after the shift.
+
     Args:
         pattern: the pattern (its family parameters already validated).
         patch_size_mm: patch edge L.
         axis_deg: the patch's axis (deg from +x). Only dashed bars and dots use it: to test
             which dashes the patch square holds, and to keep the island grid square to the patch.
     """
-    L = patch_size_mm
     if pattern.kind == "none":
         return []
+    du, dv = pattern.offset
+    rings = _pattern_rings(pattern, patch_size_mm, axis_deg, (du, dv))
+    if du == 0.0 and dv == 0.0:
+        return rings
+    return [r + np.array([du, dv]) for r in rings]
+
+
+def _pattern_rings(
+    pattern: Pattern, patch_size_mm: float, axis_deg: float, offset: tuple[float, float]
+) -> list[Array2]:
+    """:func:`pattern_local` before its shift (dashes are judged at ``offset``)."""
+    L = patch_size_mm
     w = float(pattern.bar_width_mm or 0.0)
     if pattern.kind == "bars":
         centres = [(i + 0.5) / pattern.count * L - L / 2 for i in range(pattern.count)]
@@ -231,7 +254,7 @@ def pattern_local(pattern: Pattern, patch_size_mm: float, axis_deg: float = 0.0)
         if dashes is None:
             half = 0.5 * (pattern.length_mm if pattern.length_mm is not None else 2.0 * L)
             return [_rect(c - w / 2, c + w / 2, -half, half) for c in centres]
-        return _dashed_bars(centres, w, dashes, dash_extent(pattern, L), L, axis_deg)
+        return _dashed_bars(centres, w, dashes, dash_extent(pattern, L), L, axis_deg, offset)
     if pattern.kind == "cross":
         arm = pattern.arm_length_mm if pattern.arm_length_mm is not None else default_arm_length(L)
         return [_rect(-arm / 2, arm / 2, -w / 2, w / 2), _rect(-w / 2, w / 2, -arm / 2, arm / 2)]
@@ -255,8 +278,10 @@ def _dashed_bars(
     extent: float,
     patch_size_mm: float,
     axis_deg: float,
+    offset: tuple[float, float] = (0.0, 0.0),
 ) -> list[Array2]:
-    """The whole dashes of bars at u = ``centres`` (patch frame, mm): see :func:`pattern_local`."""
+    """The whole dashes of bars at u = ``centres`` (patch frame, mm): see :func:`pattern_local`.
+    The square test is made with the dashes shifted by ``offset``; they are returned unshifted."""
     dash, gap = dashes
     period = dash + gap
     limit = patch_size_mm / 2 + _INSIDE_TOL_MM
@@ -271,8 +296,9 @@ def _dashed_bars(
                 continue
             ring = _rect(c - width / 2, c + width / 2, v - dash / 2, v + dash / 2)
             # wholly inside the patch square (world frame): a clipped dash could be a sliver
-            x = ring[:, 0] * cos_a - ring[:, 1] * sin_a
-            y = ring[:, 0] * sin_a + ring[:, 1] * cos_a
+            u, v_ = ring[:, 0] + offset[0], ring[:, 1] + offset[1]
+            x = u * cos_a - v_ * sin_a
+            y = u * sin_a + v_ * cos_a
             if max(float(np.abs(x).max()), float(np.abs(y).max())) <= limit:
                 rings.append(ring)
     return rings
@@ -341,18 +367,107 @@ def _drop_slivers(cs: mf.CrossSection) -> mf.CrossSection:
 # Codes -> layout
 
 
+#: Shifts tried by :func:`place_on_film`: fractions of the way from the patch centre to the
+#: centroid of the film the outline keeps of the patch.
+PLACEMENT_STEPS: Final = (0.25, 0.5, 0.75, 1.0)
+#: A clipped patch's pattern is moved when the outline takes more than this share of it.
+PLACEMENT_MIN_LOSS: Final = 0.1
+
+
+def film_section(codes: Codes) -> mf.CrossSection:
+    """The film as one CrossSection: the outline's pieces, else the union of the squares."""
+    L = codes.patch_size_mm
+    if codes.outline:
+        return cross_section(piece_polygon(p) for p in codes.outline)
+    return mf.CrossSection.batch_boolean(
+        [square(p.center_mm, L) for p in codes.patches], mf.OpType.Add
+    )
+
+
+def _centroid(cs: mf.CrossSection) -> Array2:
+    """Area centroid (2,) of a CrossSection, mm (holes subtract: signed shoelace sums)."""
+    area = 0.0
+    moment = np.zeros(2)
+    for ring in cs.to_polygons():
+        r = np.asarray(ring, dtype=np.float64)
+        q = np.roll(r, -1, axis=0)
+        cross = r[:, 0] * q[:, 1] - q[:, 0] * r[:, 1]
+        area += 0.5 * float(cross.sum())
+        moment += ((r + q) * cross[:, None]).sum(axis=0) / 6.0
+    return moment / area
+
+
+def place_on_film(codes: Codes, keys: Iterable[tuple[int, int]] | None = None) -> Codes:
+    """Move the patterns of clipped patches onto the film the outline keeps (issue 7).
+
+    CONTRACT draws a pattern about the full square's centre; where the outline takes more than
+    PLACEMENT_MIN_LOSS of it (a short bar centred on a patch the outline only grazes can fall
+    off the film altogether), the pattern is shifted toward the centroid of the kept film, by
+    the first of PLACEMENT_STEPS that puts it wholly on the film (the outline then cuts
+    nothing: no sliver, no narrow tip) and keeps it PATTERN_CLEARANCE_MM / 2 inside the square
+    (neighbouring patterns would fuse; so full-length bars never move). The shift is written
+    as ``params.offset_mm``; where no step does, the pattern stays. Patterns that already
+    give an offset are kept.
+
+    Args:
+        codes: resolved codes (every patch has its pattern).
+        keys: the (row, col) of the patches that may move (default: all), e.g. only those whose
+            pattern the codes stage chose, so explicit patterns stay as written.
+    """
+    movable = None if keys is None else set(keys)
+    L = codes.patch_size_mm
+    film: mf.CrossSection | None = None
+    out: list[Patch] = []
+    for patch in codes.patches:
+        pattern = patch.pattern
+        if (
+            not patch.clipped
+            or pattern is None
+            or pattern.kind == "none"
+            or OFFSET_PARAM in pattern.params
+            or (movable is not None and patch.key not in movable)
+        ):
+            out.append(patch)
+            continue
+        if film is None:
+            film = film_section(codes)
+        whole = patch_pattern(patch, L).area()
+        kept = patch_pattern(patch, L, film).area()
+        if whole <= AREA_EPS_MM2 or kept >= (1.0 - PLACEMENT_MIN_LOSS) * whole:
+            out.append(patch)
+            continue
+        held = square(patch.center_mm, L) ^ film
+        if held.area() <= AREA_EPS_MM2:
+            out.append(patch)
+            continue
+        a = math.radians(patch.axis_deg)
+        d = _centroid(held) - np.asarray(patch.center_mm)
+        shift = np.array(
+            [d[0] * math.cos(a) + d[1] * math.sin(a), -d[0] * math.sin(a) + d[1] * math.cos(a)]
+        )
+        inset = square(patch.center_mm, L - PATTERN_CLEARANCE_MM)
+        best = patch
+        for f in PLACEMENT_STEPS:
+            du, dv = (round(float(v), 6) for v in f * shift)
+            params = {**pattern.params, OFFSET_PARAM: [du, dv]}
+            moved = replace(patch, pattern=replace(pattern, params=params))
+            resin = patch_pattern(moved, L)
+            # wholly on the kept film (the outline cuts nothing, so no sliver or narrow tip)
+            # and clear of the square's edge (it would fuse with the neighbour's pattern)
+            if (resin - inset).area() <= AREA_EPS_MM2 and (resin - film).area() <= AREA_EPS_MM2:
+                best = moved
+                break
+        out.append(best)
+    return codes.with_patches(out)
+
+
 def layout_from_codes(codes: Codes) -> Layout:
     """Build the 2D layout of a resolved codes set (every patch has its pattern).
 
     The film is the outline's pieces or, without an outline, the union of the patch squares.
     """
     L = codes.patch_size_mm
-    if codes.outline:
-        film = cross_section(piece_polygon(p) for p in codes.outline)
-    else:
-        film = mf.CrossSection.batch_boolean(
-            [square(p.center_mm, L) for p in codes.patches], mf.OpType.Add
-        )
+    film = film_section(codes)
     pieces = polygons_of(film)
     if not pieces:
         raise ShrinkfoldError("codes: the film outline is empty")

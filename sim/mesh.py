@@ -143,7 +143,7 @@ COVERAGE_SAMPLES: Final = 4
 Coverage = Literal["area", "centre"]
 
 
-def _covered_share(
+def covered_share(
     polygons: Sequence[Polygon],
     xs: NDArray[np.float64],
     ys: NDArray[np.float64],
@@ -186,7 +186,7 @@ def build_mesh(
     for side in ("top", "bottom"):
         polygons = [p for r in layout.resin[side] for p in r.polygons]
         if coverage == "area":
-            share[side] = _covered_share(polygons, xs, ys, (hx, hy)) * film
+            share[side] = covered_share(polygons, xs, ys, (hx, hy)) * film
         else:
             share[side] = (cells_inside(polygons, xs, ys) & film).astype(np.float64)
     covered = {side: share[side] > 0 for side in share}

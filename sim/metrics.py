@@ -43,7 +43,8 @@ def sample_surface(V: Array, F: IntArray, rng: np.random.Generator) -> Array:
     return np.concatenate([pts, V])
 
 
-def _closest(V: Array, F: IntArray, points: Array) -> tuple[Array, Array]:
+def closest_points(V: Array, F: IntArray, points: Array) -> tuple[Array, Array]:
+    """(closest points (k, 3), distances (k,)) of ``points`` on the triangle mesh V, F (mm)."""
     import trimesh
 
     mesh = trimesh.Trimesh(V, F, process=False)
@@ -61,7 +62,7 @@ def fold_distance(
     probe = moving[rng.choice(len(moving), size=min(len(moving), 4000), replace=False)]
     rms = np.inf
     for _ in range(icp_iterations):
-        closest, dist = _closest(target_V, target_F, probe)
+        closest, dist = closest_points(target_V, target_F, probe)
         R, t = align_rigid(probe, closest)
         probe = probe @ R.T + t
         moving = moving @ R.T + t
@@ -69,7 +70,7 @@ def fold_distance(
         if abs(rms - new_rms) < 1e-7:
             break
         rms = new_rms
-    _, vertex_distance = _closest(target_V, target_F, moving)
+    _, vertex_distance = closest_points(target_V, target_F, moving)
     max_mm, mean_mm, rms_mm = surface_distance(moving, fold_F, target_V, target_F, rng)
     return Distance(
         max_mm=max_mm,
@@ -92,8 +93,8 @@ def surface_distance(
     """
     a = sample_surface(a_V, a_F, rng)
     b = sample_surface(b_V, b_F, rng)
-    _, d_ab = _closest(b_V, b_F, a)
-    _, d_ba = _closest(a_V, a_F, b)
+    _, d_ab = closest_points(b_V, b_F, a)
+    _, d_ba = closest_points(a_V, a_F, b)
     pooled = np.concatenate([d_ab, d_ba])
     return (
         float(max(d_ab.max(), d_ba.max())),

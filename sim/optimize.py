@@ -38,17 +38,23 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 from shrinkfold.sim.mesh import HexMesh, build_mesh
-from shrinkfold.sim.metrics import Distance, fold_distance
+from shrinkfold.sim.metrics import Distance, closest_points, fold_distance
 from shrinkfold.sim.model import Material, build_model
 from shrinkfold.sim.output import mid_surface
-from shrinkfold.sim.solver import ShapeMatchingSolver, State
-from shrinkfold.sim.stage import error_map_png, hausdorff_json, material_from_calibration
+from shrinkfold.sim.sensitivity import fold_sensitivities, weight_derivatives
+from shrinkfold.sim.solver import HESSIAN_AUTO, ShapeMatchingSolver, State
+from shrinkfold.sim.stage import (
+    align_rigid,
+    error_map_png,
+    hausdorff_json,
+    material_from_calibration,
+)
 
 from shrinkfold.calibration import Calibration
 from shrinkfold.checks import Check
 from shrinkfold.codes import NO_PATTERN, Codes, Patch, pattern_json
 from shrinkfold.errors import ShrinkfoldError, atomic_write_bytes, atomic_write_text
-from shrinkfold.layout import layout_from_codes
+from shrinkfold.layout import layout_from_codes, place_on_film
 
 Array = NDArray[np.float64]
 Key = tuple[int, int]
@@ -66,6 +72,11 @@ class OptimizeSettings:
         element_mm: hex edge of the solves.
         solver_iterations: cap of each warm-started solve.
         min_step: smallest damping factor tried before giving up on a step.
+        hessian_every: the solves' L-BFGS preconditioner (ShapeMatchingSolver.solve; default
+            the projected Hessian, refreshed when the steps took as long as its factorisation).
+        distance_steps: Gauss-Newton steps on the fold's distance to the target at most, after
+            the caliper-phi loop (sim/sensitivity.py; 0 = none).
+        distance_trust: the largest change of any patch's requested phi in one such step.
     """
 
     max_iterations: int = 6
@@ -73,6 +84,9 @@ class OptimizeSettings:
     element_mm: float = 0.5
     solver_iterations: int = 3000
     min_step: float = 0.25
+    hessian_every: int = HESSIAN_AUTO
+    distance_steps: int = 0
+    distance_trust: float = 0.02
 
 
 @dataclass(frozen=True)
@@ -86,6 +100,10 @@ class FoldEval:
     distance: Distance
     iterations: int
     converged: bool
+    #: the solver of this fold (its factorisations serve the sensitivities)
+    solver: ShapeMatchingSolver | None = field(default=None, compare=False, repr=False)
+    #: the requested phi of the tunable patches this fold was made with
+    psi: Array | None = field(default=None, compare=False, repr=False)
 
     def summary(self) -> dict[str, Any]:
         return {
@@ -159,7 +177,7 @@ def codes_for(
         if p.key in psi:
             p = replace(p, pattern=calibration.lookup_pattern(p, psi[p.key], prefer)[0])
         out.append(p)
-    return codes.with_patches(out)
+    return place_on_film(codes.with_patches(out), psi.keys())
 
 
 def sensitivity(calibration: Calibration, patch: Patch, psi: float) -> float:
@@ -226,6 +244,7 @@ def fold_part(
         max_iterations=settings.solver_iterations,
         tol=1e-6,
         grad_reference=reference,
+        hessian_every=settings.hessian_every,
     )
     positions = result.state.positions
     phi = {
@@ -237,7 +256,7 @@ def fold_part(
     used, tris = mid_surface(mesh)
     distance = fold_distance(positions[used], tris, target[0], target[1])
     return FoldEval(
-        codes, mesh, positions, phi, distance, result.iterations, bool(result.converged)
+        codes, mesh, positions, phi, distance, result.iterations, bool(result.converged), solver
     )
 
 
@@ -277,6 +296,7 @@ def optimize(
             settings,
             warm,
         )
+        ev = replace(ev, psi=psi.copy())
         return ev, np.array([ev.phi[k] for k in keys]) - design
 
     psi = design.copy()
@@ -347,6 +367,46 @@ def optimize(
         psi, current, residual = accepted
         history.append(_record(it, current, alpha, started))
         progress(_line(it, current, settings.max_iterations))
+
+    def codes_at(values: Array) -> Codes:
+        return codes_for(codes, calibration, dict(zip(keys, values.tolist(), strict=True)), prefer)
+
+    # phase 2: Gauss-Newton on the distances themselves, with the fold's own sensitivities
+    for it in range(1, settings.distance_steps + 1):
+        if chosen.distance.max_mm <= tol:
+            break
+        # from the fold closest by the max: the phase aims at the max (residuals d^2 / d_max)
+        base = chosen
+        assert base.psi is not None
+        d, J = distance_jacobian(base, codes_at, base.psi, keys, target)
+        scale = float(d.max())
+        r = d**2 / scale
+        A = 2.0 * (d / scale)[:, None] * J
+        normal = A.T @ A
+        damping = 1e-3 * np.diag(np.diag(normal)) + 1e-9 * np.eye(len(keys))
+        step = -np.linalg.solve(normal + damping, A.T @ r)
+        # a trust region in phi: the fold answers a pattern change linearly only over a few
+        # hundredths (measured: the predicted and re-solved distance changes agree to 10-50 %
+        # at 0.003-0.01)
+        step *= min(1.0, settings.distance_trust / max(float(np.abs(step).max()), 1e-12))
+        alpha, improved = 1.0, False
+        while alpha >= settings.min_step:
+            trial = np.clip(base.psi + alpha * step, lo, hi)
+            candidate, _ = evaluate(trial, base)
+            progress(
+                f"optimize distance {it}: step {alpha:g}: max {candidate.distance.max_mm:.3f} "
+                f"mm, mean {candidate.distance.mean_mm:.3f} mm ({candidate.iterations} "
+                f"iterations)"
+            )
+            if candidate.distance.max_mm < chosen.distance.max_mm:
+                chosen = candidate
+                improved = True
+                break
+            alpha /= 2
+        history.append(_record(len(history), chosen, alpha, started))
+        if not improved:
+            reason = "no distance step lowers the max distance"
+            break
     reached = chosen.distance.max_mm <= tol
     return OptimizeResult(
         codes=chosen.codes,
@@ -373,6 +433,38 @@ def _record(it: int, ev: FoldEval, alpha: float, started: float) -> dict[str, An
         "converged": ev.converged,
         "seconds": round(time.monotonic() - started, 2),
     }
+
+
+def distance_jacobian(
+    ev: FoldEval,
+    codes_at: Callable[[Array], Codes],
+    psi: Array,
+    keys: list[Key],
+    target: tuple[Array, NDArray[np.int64]],
+) -> tuple[Array, Array]:
+    """(d, J): both sides of the distance between the aligned fold and the target -- every
+    mid-surface vertex's distance to the target, then every target vertex's to the fold (mm),
+    as the Hausdorff figures are two-sided -- and their derivatives (k, P) with respect to each
+    patch's requested phi, from the fold's own sensitivities (sim/sensitivity.py: one solve with
+    the prefactored Hessian per patch). The alignment is held; closest points slide (a target
+    vertex follows its nearest fold vertex)."""
+    from scipy.spatial import cKDTree
+
+    assert ev.solver is not None
+    used, tris = mid_surface(ev.mesh)
+    aligned = ev.distance.aligned
+    R, _ = align_rigid(ev.positions[used], aligned)
+    dweights = weight_derivatives(ev.mesh, ev.solver.weights, codes_at, psi, keys)
+    dx = np.einsum("ij,pkj->pki", R, fold_sensitivities(ev.solver, ev.positions, dweights)[:, used])
+    closest, d_fold = closest_points(target[0], target[1], aligned)
+    normal = (aligned - closest) / np.maximum(d_fold, 1e-12)[:, None]
+    J_fold = np.einsum("ki,pki->kp", normal, dx)
+    _, d_target = closest_points(aligned, tris, target[0])
+    _, nearest = cKDTree(aligned).query(target[0])
+    away = aligned[nearest] - target[0]
+    away /= np.maximum(np.linalg.norm(away, axis=1), 1e-12)[:, None]
+    J_target = np.einsum("ki,pki->kp", away, dx[:, nearest])
+    return np.concatenate([d_fold, d_target]), np.concatenate([J_fold, J_target])
 
 
 def _line(it: int, ev: FoldEval, cap: int) -> str:

@@ -30,6 +30,7 @@ from typing import Any, Literal
 import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
+from shrinkfold.sim.hessian import HessianAssembler
 from shrinkfold.sim.model import Model
 
 Array = NDArray[np.float64]
@@ -40,20 +41,40 @@ Method = Literal["anderson", "lbfgs"]
 ARMIJO_C = 1e-4
 MAX_BACKTRACKS = 12
 
+#: ``hessian_every`` value that balances factorisation and iteration time (see solve).
+HESSIAN_AUTO = -1
+#: Fewest accepted steps between two factorisations of the projected Hessian under AUTO.
+HESSIAN_MIN_STEPS = 5
+
 #: The 8x8 centring matrix N of Eq. 1.
 N8 = np.eye(8) - np.full((8, 8), 1.0 / 8.0)
 
 
-def polar_rotations(M: Array, iterations: int = 8) -> Array:
+#: Elements per block of the local step: a block's temporaries (about 30 arrays of 9 x block
+#: float64) stay in the CPU cache; over all 90k elements of a 100 mm film at once they do not,
+#: and every numpy pass then runs at memory speed (measured 2x slower per element).
+LOCAL_BLOCK = 8192
+
+#: Newton iterations of the polar decomposition at most, cold and warm-started.
+POLAR_ITERATIONS = 12
+#: Stop when no entry of the iterate moved more than this (quadratic convergence: the
+#: orthogonality error is then about its square).
+POLAR_STEP_TOL = 1e-9
+
+
+def polar_rotations(M: Array) -> Array:
     """Rotation factors of the polar decompositions of M (m, 3, 3), vectorised.
 
     Scaled Newton iteration X <- (g X + X^-T / g) / 2, g = |det X|^(-1/3), on the nine entries
-    as separate arrays (numpy's batched SVD costs about 4 us per 3x3 here, this well under 1 us).
+    as separate arrays (numpy's batched SVD costs about 4 us per 3x3 here, this well under 1 us),
+    until the iterate stops moving: five or six iterations for a film's elements. (Starting from
+    the last solve's rotations saves two of them but costs as much in the two extra products.)
     Elements that have not converged, or whose M is inverted or singular, fall back to the SVD.
     """
     a = M.reshape(-1, 9).T.copy()
     c = np.empty_like(a)
-    for _ in range(iterations):
+    step = np.full(a.shape[1], np.inf)
+    for _ in range(POLAR_ITERATIONS):
         a0, a1, a2, a3, a4, a5, a6, a7, a8 = a
         c[0] = a4 * a8 - a5 * a7
         c[1] = a5 * a6 - a3 * a8
@@ -66,11 +87,19 @@ def polar_rotations(M: Array, iterations: int = 8) -> Array:
         c[8] = a0 * a4 - a1 * a3
         det = a0 * c[0] + a1 * c[1] + a2 * c[2]
         det = np.where(np.abs(det) > 1e-300, det, 1e-300)
-        g = np.abs(det) ** (-1.0 / 3.0)
-        a = 0.5 * (g * a + c / (g * det))
+        cube_root = np.cbrt(np.abs(det))  # 1 / g
+        new = a * (0.5 / cube_root) + c * (0.5 * cube_root / det)
+        step = np.abs(new - a).max(axis=0)
+        a = new
+        if step.max() < POLAR_STEP_TOL:
+            break
     R = np.ascontiguousarray(a.T).reshape(-1, 3, 3)
-    err = np.abs(np.matmul(R.transpose(0, 2, 1), R) - np.eye(3)).max(axis=(1, 2))
-    bad = (err > 1e-9) | (np.linalg.det(R) < 0.5)
+    det_r = (
+        a[0] * (a[4] * a[8] - a[5] * a[7])
+        - a[1] * (a[3] * a[8] - a[5] * a[6])
+        + a[2] * (a[3] * a[7] - a[4] * a[6])
+    )
+    bad = ~(step < POLAR_STEP_TOL) | (det_r < 0.5)
     if bad.any():
         U, _, Vt = np.linalg.svd(M[bad])
         d = np.linalg.det(U @ Vt)
@@ -137,8 +166,12 @@ class _Factor:
         try:
             from sksparse.cholmod import cholesky
 
-            self._solve: Callable[[Array], Array] = cholesky(matrix, ordering_method="amd")
-            self.backend = "cholmod"
+            try:  # nested dissection: 30 % less fill than AMD on a film, 25 % faster solves
+                self._solve: Callable[[Array], Array] = cholesky(matrix, ordering_method="metis")
+                self.backend = "cholmod-metis"
+            except Exception:  # a CHOLMOD built without METIS
+                self._solve = cholesky(matrix, ordering_method="amd")
+                self.backend = "cholmod-amd"
         except ImportError:  # pragma: no cover - the pinned install has scikit-sparse
             from scipy.sparse.linalg import splu
 
@@ -148,6 +181,15 @@ class _Factor:
 
     def __call__(self, rhs: Array) -> Array:
         return np.asarray(self._solve(rhs))
+
+    def refactor(self, matrix: sp.csc_matrix) -> None:
+        """Factorise a matrix of the same pattern, reusing CHOLMOD's symbolic analysis."""
+        if self.backend.startswith("cholmod"):
+            self._solve.cholesky_inplace(matrix)  # type: ignore[attr-defined]
+        else:  # pragma: no cover - the pinned install has scikit-sparse
+            from scipy.sparse.linalg import splu
+
+            self._solve = splu(matrix, permc_spec="COLAMD").solve
 
 
 class ShapeMatchingSolver:
@@ -179,12 +221,16 @@ class ShapeMatchingSolver:
         k = len(self.pins)
         L = L + sp.coo_matrix((np.full(k, self.pin_weight), (self.pins, self.pins)), shape=(n, n))
         self.L = L.tocsc()
+        self._L_products = self.L.tocsr()  # row-major: L @ x runs twice as fast as from CSC
+        self._corner_vertex = hexes.reshape(-1)
         # scatter matrix S^T: (n, 8m) sums element-corner rows into vertices
         self.St = sp.csr_matrix(
             (np.ones(8 * m), (hexes.reshape(-1), np.arange(8 * m))), shape=(n, 8 * m)
         )
         self.pin_position = mesh.vertices[self.pins].copy()
         self.factor = _Factor(self.L)
+        self._hessian: HessianAssembler | None = None
+        self._hessian_factor: _Factor | None = None
         self.timings: dict[str, float] = {"factor": time.perf_counter() - t0}
 
     def retarget(self, model: Model) -> None:
@@ -195,14 +241,44 @@ class ShapeMatchingSolver:
 
     # -- the two steps ---------------------------------------------------------------------
 
+    def _evaluate(self, positions: Array) -> tuple[Array, float, Array]:
+        """Rotations (m, 3, 3), energy (without the pins) and the weighted rotated targets
+        w T R^T (m, 8, 3) whose scatter is the global step's right-hand side, in blocks of
+        LOCAL_BLOCK elements. (np.take and einsum: 7x and 6x faster here than fancy indexing
+        and mean over the corner axis.)"""
+        targets, weights = self.model.targets, self.weights
+        m = len(self.hexes)
+        R = np.empty((m, 3, 3))
+        weighted = np.empty((m, 8, 3))
+        energy = 0.0
+        for lo in range(0, m, LOCAL_BLOCK):
+            block = slice(lo, min(m, lo + LOCAL_BLOCK))
+            x = np.take(positions, self.hexes[block], axis=0)
+            x -= np.einsum("mai->mi", x)[:, None, :] / 8.0
+            T = targets[block]
+            R_b = polar_rotations(np.matmul(x.transpose(0, 2, 1), T))
+            rotated = np.matmul(T, R_b.transpose(0, 2, 1))
+            x -= rotated
+            w = weights[block]
+            energy += float(np.einsum("m,mai,mai->", w, x, x))
+            R[block] = R_b
+            np.multiply(rotated, w[:, None, None], out=weighted[block])
+        return R, energy, weighted
+
+    def _scatter(self, weighted: Array) -> Array:
+        """The right-hand side (n, 3): the corners' w T R^T summed into vertices, plus pins."""
+        n = self.L.shape[0]
+        b = np.empty((n, 3))
+        for i in range(3):
+            b[:, i] = np.bincount(
+                self._corner_vertex, weights=weighted[:, :, i].reshape(-1), minlength=n
+            )
+        b[self.pins] += self.pin_weight * self.pin_position
+        return b
+
     def local(self, positions: Array) -> tuple[Array, float]:
         """Best-fit rotations (m, 3, 3) of every target onto its element, and the energy."""
-        x = positions[self.hexes]
-        x = x - x.mean(axis=1, keepdims=True)
-        M = np.matmul(x.transpose(0, 2, 1), self.model.targets)
-        R = polar_rotations(M)
-        residual = x - np.matmul(self.model.targets, R.transpose(0, 2, 1))
-        energy = float(np.einsum("m,mai,mai->", self.weights, residual, residual))
+        R, energy, _ = self._evaluate(positions)
         return R, energy
 
     def rhs(self, rotations: Array) -> Array:
@@ -218,13 +294,48 @@ class ShapeMatchingSolver:
         return self.factor(self.rhs(rotations))
 
     def gradient_norm(self, positions: Array, rotations: Array) -> float:
-        return float(np.linalg.norm(self.L @ positions - self.rhs(rotations)))
+        return float(np.linalg.norm(self._L_products @ positions - self.rhs(rotations)))
 
     def energy(self, positions: Array) -> tuple[Array, float]:
         """:meth:`local` plus the pins' term: the E whose gradient is 2 (L x - b(R(x)))."""
-        R, E = self.local(positions)
+        R, E, _ = self._energy(positions)
+        return R, E
+
+    def _energy(self, positions: Array) -> tuple[Array, float, Array]:
+        """:meth:`_evaluate` with the pins' term added to the energy."""
+        R, E, weighted = self._evaluate(positions)
         d = positions[self.pins] - self.pin_position
-        return R, E + self.pin_weight * float(np.einsum("ki,ki->", d, d))
+        return R, E + self.pin_weight * float(np.einsum("ki,ki->", d, d)), weighted
+
+    def hessian_inverse(self, positions: Array, project: bool = True) -> Callable[[Array], Array]:
+        """Apply the inverse of the projected Hessian at ``positions`` to (n, 3) arrays.
+
+        The pattern and the symbolic factorisation are made on the first call and reused (a
+        later call refactorises the same factor: use one inverse at a time). ``project=False``:
+        the exact Hessian, for sensitivities at a stable fold (where it is positive definite
+        but for the rigid rotations about the pins, which a 1e-9 relative shift removes).
+        """
+        x = np.take(positions, self.hexes, axis=0)
+        x -= np.einsum("mai->mi", x)[:, None, :] / 8.0
+        if self._hessian is None:
+            self._hessian = HessianAssembler(self.L, self.hexes)
+        H = self._hessian.assemble(self.weights, x, self.model.targets, project)
+        if not project:
+            H = (H + 1e-9 * float(H.diagonal().mean()) * sp.identity(H.shape[0])).tocsc()
+        try:
+            if self._hessian_factor is None:
+                self._hessian_factor = _Factor(H)
+            else:
+                self._hessian_factor.refactor(H)
+        except Exception:  # e.g. an indefinite exact Hessian: the factor is not reusable
+            self._hessian_factor = None
+            raise
+        factor = self._hessian_factor
+
+        def apply(q: Array) -> Array:
+            return factor(q.reshape(-1)).reshape(-1, 3)
+
+        return apply
 
     # -- iteration -------------------------------------------------------------------------
 
@@ -239,6 +350,7 @@ class ShapeMatchingSolver:
         stall_window: int = 200,
         method: Method = "lbfgs",
         history: int = 8,
+        hessian_every: int = 0,
     ) -> SolveResult:
         """Minimise E from ``state``.
 
@@ -255,15 +367,27 @@ class ShapeMatchingSolver:
             method: ``"lbfgs"`` (L-BFGS with H0 = L^-1 and an Armijo line search) or
                 ``"anderson"`` (Anderson-accelerated local/global iteration).
             history: L-BFGS history length (correction pairs kept; 0 = plain local/global).
+            hessian_every: L-BFGS only. 0: H0 = L^-1. k > 0: H0 = the projected Hessian
+                (:mod:`shrinkfold.sim.hessian`), factorised at the start and again after every
+                k accepted steps. -1 (``HESSIAN_AUTO``): again as soon as the steps since the
+                last factorisation took as long as it did (at least HESSIAN_MIN_STEPS), so
+                at most half the time goes to factorising whatever the part's size.
         """
         if method == "lbfgs":
             return self._solve_lbfgs(
-                state, max_iterations, tol, history, grad_reference, callback, stall_window
+                state,
+                max_iterations,
+                tol,
+                history,
+                grad_reference,
+                callback,
+                stall_window,
+                hessian_every,
             )
         if method != "anderson":
             raise ValueError(f"unknown method {method!r}")
         t_start = time.perf_counter()
-        times = {"local": 0.0, "global": 0.0, "accel": 0.0}
+        times = {"local": 0.0, "global": 0.0, "accel": 0.0, "hessian": 0.0}
         x = state.positions.astype(np.float64).copy()
         shape = x.shape
         t = time.perf_counter()
@@ -272,7 +396,7 @@ class ShapeMatchingSolver:
         t = time.perf_counter()
         g = self.factor(self.rhs(R))
         times["global"] += time.perf_counter() - t
-        grad0 = float(np.linalg.norm(self.L @ (x - g)))
+        grad0 = float(np.linalg.norm(self._L_products @ (x - g)))
         reference = grad_reference if grad_reference is not None else grad0
         energies, grads = [E], [grad0]
         dF: list[Array] = []
@@ -315,7 +439,7 @@ class ShapeMatchingSolver:
             t = time.perf_counter()
             g = self.factor(self.rhs(R))
             times["global"] += time.perf_counter() - t
-            grad = float(np.linalg.norm(self.L @ (x - g)))
+            grad = float(np.linalg.norm(self._L_products @ (x - g)))
             energies.append(E)
             grads.append(grad)
             if callback is not None:
@@ -359,6 +483,7 @@ class ShapeMatchingSolver:
         grad_reference: float | None,
         callback: Callable[[int, float, float], None] | None,
         stall_window: int,
+        hessian_every: int = 0,
     ) -> SolveResult:
         """L-BFGS on E(x) = min_R E(x, R), H0 = L^-1 (see the module docstring).
 
@@ -367,13 +492,17 @@ class ShapeMatchingSolver:
         satisfies Armijo's condition, so the recorded energy never rises.
         """
         t_start = time.perf_counter()
-        times = {"local": 0.0, "global": 0.0, "accel": 0.0}
+        times = {"local": 0.0, "global": 0.0, "accel": 0.0, "hessian": 0.0}
         x = state.positions.astype(np.float64).copy()
+        inverse: Callable[[Array], Array] = self.factor
+        since_hessian = 0
+        hessian_seconds = 0.0  # the last factorisation's time
+        steps_seconds = 0.0  # time of the steps since then
         t = time.perf_counter()
-        R, E = self.energy(x)
+        R, E, weighted = self._energy(x)
         times["local"] += time.perf_counter() - t
         t = time.perf_counter()
-        G = self.L @ x - self.rhs(R)
+        G = self._L_products @ x - self._scatter(weighted)
         times["global"] += time.perf_counter() - t
         grad0 = float(np.sqrt(_dot(G, G)))
         reference = grad_reference if grad_reference is not None else grad0
@@ -385,7 +514,22 @@ class ShapeMatchingSolver:
         stalled = False
         it = 0
         while not converged and it < max_iterations:
-            # two-loop recursion: d = -H G with H0 = L^-1
+            t_step = time.perf_counter()
+            if hessian_every and (
+                it == 0
+                or (hessian_every > 0 and since_hessian >= hessian_every)
+                or (
+                    hessian_every == HESSIAN_AUTO
+                    and since_hessian >= HESSIAN_MIN_STEPS
+                    and steps_seconds >= hessian_seconds
+                )
+            ):
+                inverse = self.hessian_inverse(x)
+                since_hessian, steps_seconds = 0, 0.0
+                hessian_seconds = time.perf_counter() - t_step
+                times["hessian"] += hessian_seconds
+                t_step = time.perf_counter()
+            # two-loop recursion: d = -H G with H0 = L^-1 (or the projected Hessian's inverse)
             t = time.perf_counter()
             q = G.copy()
             alphas = []
@@ -395,7 +539,7 @@ class ShapeMatchingSolver:
                 alphas.append(a)
             times["accel"] += time.perf_counter() - t
             t = time.perf_counter()
-            d = np.ascontiguousarray(self.factor(q))
+            d = np.ascontiguousarray(inverse(q))
             times["global"] += time.perf_counter() - t
             t = time.perf_counter()
             for s_k, y_k, r_k, a in zip(S, Y, rho, reversed(alphas), strict=True):
@@ -404,9 +548,10 @@ class ShapeMatchingSolver:
             slope = 2.0 * _dot(G, d)  # directional derivative of E
             times["accel"] += time.perf_counter() - t
             accepted = False
+            local_global = not S and not hessian_every
             for attempt in range(2):
                 if attempt == 1 or slope >= 0.0:  # fall back to the local/global direction
-                    if not S and attempt == 1:
+                    if local_global and attempt == 1:
                         break  # it was already the local/global direction
                     S.clear()
                     Y.clear()
@@ -415,12 +560,13 @@ class ShapeMatchingSolver:
                     d = -np.ascontiguousarray(self.factor(G))
                     times["global"] += time.perf_counter() - t
                     slope = 2.0 * _dot(G, d)
-                plain = not S
+                    local_global = True
+                plain = local_global
                 step = 1.0
                 for _ in range(MAX_BACKTRACKS):
                     t = time.perf_counter()
                     x_t = x + step * d
-                    R_t, E_t = self.energy(x_t)
+                    R_t, E_t, weighted_t = self._energy(x_t)
                     times["local"] += time.perf_counter() - t
                     # the local/global step never raises E: at the rounding level accept
                     # "not higher" rather than stall on an unmeasurable decrease
@@ -434,8 +580,9 @@ class ShapeMatchingSolver:
                 stalled = True  # no direction lowers E measurably: not converged
                 break
             it += 1
+            since_hessian += 1
             t = time.perf_counter()
-            G_t = self.L @ x_t - self.rhs(R_t)
+            G_t = self._L_products @ x_t - self._scatter(weighted_t)
             times["global"] += time.perf_counter() - t
             t = time.perf_counter()
             s_k = x_t - x
@@ -451,6 +598,7 @@ class ShapeMatchingSolver:
                     rho.pop(0)
             x, R, E, G = x_t, R_t, E_t, G_t
             times["accel"] += time.perf_counter() - t
+            steps_seconds += time.perf_counter() - t_step
             grad = float(np.sqrt(_dot(G, G)))
             energies.append(E)
             grads.append(grad)

@@ -32,7 +32,7 @@ from shrinkfold.sim.output import (
     screen_bounds,
     write_ply,
 )
-from shrinkfold.sim.solver import Method, ShapeMatchingSolver, SolveResult, State
+from shrinkfold.sim.solver import HESSIAN_AUTO, Method, ShapeMatchingSolver, SolveResult, State
 
 from shrinkfold.calibration import Calibration
 from shrinkfold.codes import Codes
@@ -53,6 +53,9 @@ Progress = Callable[[str], None]
 
 #: Bytes per element the solver needs (targets, rotations, factor fill), measured on the bench.
 BYTES_PER_ELEMENT = 6000
+#: What the projected Hessian's factor adds (3n x 3n with 3 x 3 blocks), measured on the
+#: 50 mm gentle bowl (24k elements, 790 MB peak).
+HESSIAN_BYTES_PER_ELEMENT = 30000
 
 
 @dataclass(frozen=True)
@@ -69,6 +72,10 @@ class SimSettings:
     method: Method = "lbfgs"
     history: int = 8
     anderson: int = 6
+    #: L-BFGS's H0 on the last heating step: 0 = L^-1, k = the projected Hessian refreshed
+    #: every k steps, -1 = refreshed when the steps took as long as the factorisation
+    #: (shrinkfold.sim.hessian; the earlier steps, to a loose tolerance, do not pay for it)
+    hessian_every: int = HESSIAN_AUTO
 
 
 def material_from_calibration(calibration: Calibration, codes: Codes | None = None) -> Material:
@@ -102,8 +109,9 @@ def _available_bytes() -> int:
     return int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
 
 
-def check_memory(layout: Layout, settings: SimSettings) -> None:
-    """Refuse, before building, a mesh that would not fit in memory."""
+def check_memory(layout: Layout, settings: SimSettings) -> bool:
+    """Refuse, before building, a mesh that would not fit in memory; False when it fits but
+    the projected Hessian's factor would not (the solver then keeps H0 = L^-1)."""
     _, elements = estimate_size(layout, settings.element_mm, settings.film_layers)
     need = elements * BYTES_PER_ELEMENT
     have = _available_bytes() // 2
@@ -114,6 +122,7 @@ def check_memory(layout: Layout, settings: SimSettings) -> None:
             f"{need / 2**30:.1f} GiB, {have / 2**30:.1f} GiB is free; use --element-mm "
             f"{math.ceil(coarser * 100) / 100:g} or coarser"
         )
+    return need + elements * HESSIAN_BYTES_PER_ELEMENT <= have
 
 
 def align_rigid(moving: Array, fixed: Array) -> tuple[Array, Array]:
@@ -190,7 +199,9 @@ def simulate_layout(
     if profile is None:
         profile = linear_profile(FOLDING_TEMPERATURE_C, "no calibration")
     temperatures = profile.ramp(settings.ramp_steps)
-    check_memory(layout, settings)
+    if not check_memory(layout, settings) and settings.hessian_every:
+        progress("simulation: not enough memory for the Newton-type preconditioner; using L^-1")
+        settings = replace(settings, hessian_every=0)
     mesh = build_mesh(layout, settings.element_mm, settings.film_layers)
     progress(
         f"simulation: {mesh.n_elements} hexes, {mesh.n_vertices} vertices "
@@ -216,6 +227,7 @@ def simulate_layout(
             grad_reference=reference,
             method=settings.method,
             history=settings.history,
+            hessian_every=settings.hessian_every if last else 0,
         )
         positions = result.state.positions
         total += result.iterations

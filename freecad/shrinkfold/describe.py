@@ -39,5 +39,8 @@ def pattern_text(pattern: Mapping[str, Any] | None) -> str:
         parts.append(f"{_mm(width)} islands, pitch {_mm(params.get('pitch_mm', 0))}")
         if "count" in params:
             parts.append(f"{params['count']} x {params['count']}")
+    offset = params.get("offset_mm")
+    if offset:  # moved onto the film the outline keeps (place_on_film)
+        parts.append(f"moved {_mm(offset[0])} along the axis, {_mm(offset[1])} across")
     detail = f": {', '.join(parts)}" if parts else ""
     return f"{kind} ({pattern.get('side', '-')}){detail}"

@@ -32,3 +32,14 @@ def test_pattern_text_names_every_family_and_its_parameters() -> None:
     assert text(None) == "-" and text({"kind": "none"}) == "none"
     dots = {"kind": "dots", "side": "top", "bar_width_mm": 1, "params": {"pitch_mm": 2, "count": 3}}
     assert text(dots) == "dots (top): 1 mm islands, pitch 2 mm, 3 x 3"
+    moved = {
+        "kind": "bars",
+        "side": "bottom",
+        "bar_width_mm": 0.5,
+        "count": 1,
+        "length_mm": 5.6,
+        "params": {"offset_mm": [1.5, -0.25]},
+    }
+    assert text(moved) == (
+        "bars (bottom): 1 x 0.5 mm, 5.6 mm long, moved 1.5 mm along the axis, -0.25 mm across"
+    )

@@ -119,7 +119,8 @@ def test_lbfgs_and_anderson_reach_the_same_fold() -> None:
     )
     assert lbfgs.energy[-1] == pytest.approx(anderson.energy[-1], rel=1e-6)
     assert np.abs(lbfgs.state.positions - anderson.state.positions).max() < 1e-3
-    assert set(lbfgs.timings) == {"local", "global", "accel", "factor"}
+    assert set(lbfgs.timings) == {"local", "global", "accel", "hessian", "factor"}
+    assert set(anderson.timings) == set(lbfgs.timings)
 
 
 def test_a_solve_that_cannot_converge_is_not_reported_converged() -> None:

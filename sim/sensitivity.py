@@ -1,0 +1,155 @@
+"""Sensitivities of the fold to each patch's pattern, through the prefactored solver.
+
+At a converged fold x* the gradient G(x, w) = sum_e w_e S_e^T (N x_e - T_e R_e^T) vanishes (G is
+half of dE/dx; the rotations' own derivative drops out because each R_e is optimal). A pattern
+parameter psi_p moves the weights w_e of the resin elements its patch covers (their covered share,
+``HexMesh.fill``), so by the implicit function theorem
+
+    dx*/dpsi_p = -H^-1 dG/dpsi_p,   dG/dpsi_p = sum_e (dw_e/dpsi_p) S_e^T (N x_e - T_e R_e^T),
+
+one solve with the projected Hessian per patch (:mod:`shrinkfold.sim.hessian`, factorised once
+at x*), no extra fold. dw_e/dpsi_p is geometry only: the patch's pattern at psi_p + delta
+against psi_p, re-sampled on the mesh's own cells. Elements the change would add (a bar widening
+into a cell it did not touch) are not in the mesh and are missed: the derivative is one-sided at
+cell boundaries, as a finite difference on the mesh would be too.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+from shrinkfold.sim.mesh import RESIN_BOTTOM, RESIN_TOP, HexMesh, covered_share
+from shrinkfold.sim.solver import ShapeMatchingSolver
+
+from shrinkfold.codes import Codes, Patch
+from shrinkfold.layout import film_section, patch_pattern, polygons_of
+
+Array = NDArray[np.float64]
+Key = tuple[int, int]
+
+#: Step in the requested phi for the geometric derivative of the covered shares.
+FILL_STEP: float = 0.003
+
+
+def cell_edges(mesh: HexMesh) -> tuple[float, float]:
+    """(hx, hy) of the mesh's cells, mm."""
+    e = mesh.vertices[mesh.hexes[:, 6]] - mesh.vertices[mesh.hexes[:, 0]]
+    return float(np.median(e[:, 0])), float(np.median(e[:, 1]))
+
+
+def _signature(patch: Patch) -> tuple[object, ...]:
+    """What must not change for a finite difference to be a derivative: the pattern family."""
+    p = patch.pattern
+    if p is None:
+        return ()
+    return (p.kind, p.side, p.count, p.dashes is None, tuple(sorted(p.params)))
+
+
+def patch_shares(mesh: HexMesh, codes: Codes, key: Key) -> tuple[NDArray[np.int64], Array]:
+    """(elements, share): the resin elements of patch ``key``'s side in its square and the
+    share of each one's cell the patch's (clipped) pattern covers."""
+    patch = codes.patch(*key)
+    L = codes.patch_size_mm
+    if patch.pattern is None or patch.pattern.kind == "none":
+        return np.zeros(0, dtype=np.int64), np.zeros(0)
+    kind = RESIN_BOTTOM if patch.pattern.side == "bottom" else RESIN_TOP
+    hx, hy = cell_edges(mesh)
+    x0, y0 = mesh.origin
+    centre = x0 + (mesh.column[:, 0] + 0.5) * hx, y0 + (mesh.column[:, 1] + 0.5) * hy
+    inside = (
+        (mesh.kind == kind)
+        & (np.abs(centre[0] - patch.center_mm[0]) < L / 2)
+        & (np.abs(centre[1] - patch.center_mm[1]) < L / 2)
+    )
+    elements = np.flatnonzero(inside)
+    if not len(elements):
+        return elements, np.zeros(0)
+    polygons = polygons_of(patch_pattern(patch, L, film_section(codes)))
+    cols = mesh.column[elements]
+    ix = np.unique(cols[:, 0])
+    iy = np.unique(cols[:, 1])
+    xs = np.asarray(x0 + (ix + 0.5) * hx, dtype=np.float64)
+    ys = np.asarray(y0 + (iy + 0.5) * hy, dtype=np.float64)
+    grid = covered_share(polygons, xs, ys, (hx, hy))
+    share = grid[np.searchsorted(iy, cols[:, 1]), np.searchsorted(ix, cols[:, 0])]
+    return elements, np.asarray(share, dtype=np.float64)
+
+
+def weight_derivatives(
+    mesh: HexMesh,
+    weights: Array,
+    codes_at: Callable[[Array], Codes],
+    psi: Array,
+    keys: Sequence[Key],
+) -> list[tuple[NDArray[np.int64], Array]]:
+    """Per tunable patch: (elements, dw/dpsi) of the resin elements its pattern covers.
+
+    Args:
+        mesh: the folded part's mesh (its fills are the shares at ``psi``).
+        weights: (m,) the model's weights (resin: volume x stiffness x fill).
+        codes_at: psi -> the codes with each patch's pattern chosen for it.
+        psi: (P,) the requested phi of every tunable patch.
+        keys: the P patches.
+    """
+    base = codes_at(psi)
+    fills = mesh.fills
+    out = []
+    for p, key in enumerate(keys):
+        elements, share0 = patch_shares(mesh, base, key)
+        derivative = np.zeros(len(elements))
+        for step in (FILL_STEP, -FILL_STEP):  # forward, else backward: stay in the family
+            moved = psi.copy()
+            moved[p] += step
+            codes = codes_at(moved)
+            if _signature(codes.patch(*key)) != _signature(base.patch(*key)):
+                continue
+            _, share = patch_shares(mesh, codes, key)
+            derivative = (share - share0) / step
+            break
+        # w_e = volume x stiffness x fill, so dw/dpsi = w_e / fill_e x dshare/dpsi
+        safe = np.where(fills[elements] > 0, fills[elements], 1.0)
+        out.append((elements, weights[elements] / safe * derivative))
+    return out
+
+
+def fold_sensitivities(
+    solver: ShapeMatchingSolver,
+    positions: Array,
+    dweights: Sequence[tuple[NDArray[np.int64], Array]],
+) -> Array:
+    """(P, n, 3) dx*/dpsi_p of every vertex (mm per unit phi), at the converged ``positions``.
+
+    The exact Hessian (the projected one changes compressed resin elements enough to make the
+    derivatives several times off); where the fold is not a stable minimum it is indefinite,
+    and the projected one stands in."""
+    from sksparse.cholmod import CholmodNotPositiveDefiniteError
+
+    try:
+        inverse = solver.hessian_inverse(positions, project=False)
+    except CholmodNotPositiveDefiniteError:
+        inverse = solver.hessian_inverse(positions)
+    R, _ = solver.local(positions)
+    x = np.take(positions, solver.hexes, axis=0)
+    x -= np.einsum("mai->mi", x)[:, None, :] / 8.0
+    residual = x - np.matmul(solver.model.targets, R.transpose(0, 2, 1))  # (m, 8, 3)
+    n = positions.shape[0]
+    out = np.zeros((len(dweights), n, 3))
+    for p, (elements, dw) in enumerate(dweights):
+        if not len(elements) or not np.any(dw):
+            continue
+        contribution = residual[elements] * dw[:, None, None]
+        corners = solver.hexes[elements].reshape(-1)
+        dG = np.asarray(
+            np.stack(
+                [
+                    np.bincount(corners, weights=contribution[:, :, i].reshape(-1), minlength=n)
+                    for i in range(3)
+                ],
+                axis=1,
+            ),
+            dtype=np.float64,
+        )
+        out[p] = -inverse(dG)
+    return out

@@ -1,0 +1,105 @@
+"""The projected Hessian (sim/hessian.py) and the Newton-type L-BFGS that uses it."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.spatial.transform import Rotation
+from shrinkfold.sim.hessian import HessianAssembler, twist_factors
+from shrinkfold.sim.mesh import build_mesh
+from shrinkfold.sim.model import build_model
+from shrinkfold.sim.solver import N8, ShapeMatchingSolver, State
+
+from shrinkfold.layout import layout_from_codes
+from tests.sim.test_sim import MATERIAL, coupon
+
+
+def folding_solver() -> tuple[ShapeMatchingSolver, np.ndarray]:
+    """A one-axis coupon's solver and a part-folded state (a few steps from flat)."""
+    mesh = build_mesh(layout_from_codes(coupon(1.0)), 0.5)
+    solver = ShapeMatchingSolver(build_model(mesh, MATERIAL))
+    return solver, solver.solve(State(mesh.vertices), max_iterations=15).state.positions
+
+
+def centred_corners(solver: ShapeMatchingSolver, positions: np.ndarray) -> np.ndarray:
+    x = positions[solver.hexes]
+    return np.asarray(x - x.mean(axis=1, keepdims=True))
+
+
+def gradient(solver: ShapeMatchingSolver, positions: np.ndarray) -> np.ndarray:
+    """G = L x - b(R(x)): half the gradient of E."""
+    rotations, _ = solver.local(positions)
+    return np.asarray(solver.L @ positions - solver.rhs(rotations))
+
+
+def test_unprojected_hessian_is_the_derivative_of_the_gradient() -> None:
+    solver, x = folding_solver()
+    H = HessianAssembler(solver.L, solver.hexes).assemble(
+        solver.weights, centred_corners(solver, x), solver.model.targets, project=False
+    )
+    rng = np.random.default_rng(3)
+    for _ in range(3):
+        v = rng.normal(size=x.shape)
+        eps = 1e-5
+        fd = (gradient(solver, x + eps * v) - gradient(solver, x - eps * v)) / (2 * eps)
+        hv = (H @ v.reshape(-1)).reshape(-1, 3)
+        assert np.linalg.norm(hv - fd) < 1e-6 * np.linalg.norm(fd)
+
+
+def test_assembler_matches_a_plain_coo_assembly() -> None:
+    solver, x = folding_solver()
+    xc = centred_corners(solver, x)
+    H = HessianAssembler(solver.L, solver.hexes).assemble(solver.weights, xc, solver.model.targets)
+    B = twist_factors(xc, solver.model.targets) * np.sqrt(solver.weights)[:, None, None]
+    m = len(solver.hexes)
+    dof = (3 * solver.hexes[:, :, None] + np.arange(3)).reshape(m, 24)
+    twist = sp.coo_matrix(
+        (
+            np.matmul(B, B.transpose(0, 2, 1)).reshape(-1),
+            (np.repeat(dof, 24, axis=1).reshape(-1), np.tile(dof, (1, 24)).reshape(-1)),
+        ),
+        shape=H.shape,
+    )
+    reference = sp.kron(solver.L, sp.identity(3)) - twist
+    assert abs(H - reference).max() < 1e-12
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    stretch=st.lists(st.floats(0.5, 1.6), min_size=3, max_size=3),
+    shear=st.floats(-0.6, 0.6),
+    angle=st.floats(-180.0, 180.0),
+    noise_seed=st.integers(0, 10_000),
+)
+def test_projected_element_hessian_is_positive_semidefinite(
+    stretch: list[float], shear: float, angle: float, noise_seed: int
+) -> None:
+    # a 0.5 x 0.5 x 0.15 mm hex whose target is the shrunk box, deformed arbitrarily
+    # (compression buckles: the exact Hessian is then indefinite)
+    box = np.array([[i, j, k] for k in (0, 1) for j in (0, 1) for i in (0, 1)], dtype=float)
+    box = box[[0, 1, 3, 2, 4, 5, 7, 6]] * [0.5, 0.5, 0.15]
+    box -= box.mean(axis=0)
+    target = box * [0.93, 0.93, 1.15]
+    F = np.diag(stretch) + shear * np.eye(3, k=1)
+    noise = 0.05 * np.random.default_rng(noise_seed).normal(size=(8, 3))
+    x = (box @ F.T + noise) @ Rotation.from_euler("z", angle, degrees=True).as_matrix().T
+    x -= x.mean(axis=0)
+    B = twist_factors(x[None], target[None])[0]
+    H = np.kron(N8, np.eye(3)) - B @ B.T  # dof order (corner, axis): 3 a + i
+    assert np.linalg.eigvalsh(H).min() > -1e-10
+
+
+def test_newton_preconditioned_lbfgs_reaches_the_same_fold_in_fewer_steps() -> None:
+    mesh = build_mesh(layout_from_codes(coupon(1.0, size=10.0)), 0.5)
+    solver = ShapeMatchingSolver(build_model(mesh, MATERIAL))
+    plain = solver.solve(State(mesh.vertices), max_iterations=3000, tol=1e-7)
+    newton = solver.solve(State(mesh.vertices), max_iterations=3000, tol=1e-7, hessian_every=10)
+    assert plain.converged and newton.converged
+    assert newton.iterations < plain.iterations / 3
+    assert np.all(np.diff(newton.energy) <= 1e-12 * newton.energy[0])  # energy never rises
+    assert np.abs(newton.state.positions - plain.state.positions).max() < 1e-4
+    assert newton.timings["hessian"] > 0.0
+    assert newton.energy[-1] == pytest.approx(plain.energy[-1], rel=1e-8)

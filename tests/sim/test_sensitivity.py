@@ -1,0 +1,61 @@
+"""Fold sensitivities through the prefactored solver (sim/sensitivity.py) against re-solves."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from shrinkfold.sim.mesh import RESIN_BOTTOM, build_mesh
+from shrinkfold.sim.model import Model, build_model
+from shrinkfold.sim.sensitivity import fold_sensitivities, patch_shares
+from shrinkfold.sim.solver import HESSIAN_AUTO, ShapeMatchingSolver, State
+
+from shrinkfold.layout import layout_from_codes
+from tests.sim.test_sim import MATERIAL, coupon
+
+
+def solved(model: Model) -> tuple[ShapeMatchingSolver, np.ndarray]:
+    solver = ShapeMatchingSolver(model)
+    result = solver.solve(
+        State(model.mesh.vertices), max_iterations=3000, tol=1e-7, hessian_every=HESSIAN_AUTO
+    )
+    assert result.converged
+    return solver, result.state.positions
+
+
+def pair_lengths(x: np.ndarray, pairs: np.ndarray) -> np.ndarray:
+    """Rigid-invariant figures of a fold: distances between vertex pairs (mm)."""
+    return np.asarray(np.linalg.norm(x[pairs[:, 0]] - x[pairs[:, 1]], axis=1))
+
+
+def test_sensitivity_matches_the_central_difference_of_two_solves() -> None:
+    mesh = build_mesh(layout_from_codes(coupon(1.0, size=8.0)), 0.5)
+    model = build_model(mesh, MATERIAL)
+    solver, x = solved(model)
+    # stiffen the resin of the bars on one side of the centre line (an asymmetric change)
+    centre = mesh.vertices[mesh.hexes].mean(axis=1)
+    elements = np.flatnonzero((mesh.kind == RESIN_BOTTOM) & (centre[:, 0] < 4.0))
+    dw = 0.5 * model.weights[elements]
+    predicted = fold_sensitivities(solver, x, [(elements, dw)])[0]
+    eps = 1e-2
+    folds = []
+    for sign in (1.0, -1.0):
+        weights = model.weights.copy()
+        weights[elements] += sign * eps * dw
+        folds.append(solved(Model(mesh, model.targets, weights, model.material))[1])
+    rng = np.random.default_rng(0)
+    pairs = rng.integers(0, mesh.n_vertices, size=(200, 2))
+    pairs = pairs[pairs[:, 0] != pairs[:, 1]]
+    fd = (pair_lengths(folds[0], pairs) - pair_lengths(folds[1], pairs)) / (2 * eps)
+    d = x[pairs[:, 0]] - x[pairs[:, 1]]
+    dd = predicted[pairs[:, 0]] - predicted[pairs[:, 1]]
+    ours = np.einsum("ki,ki->k", d, dd) / np.linalg.norm(d, axis=1)
+    assert np.abs(fd).max() > 1e-3  # the change does move the fold
+    assert np.abs(ours - fd).max() < 0.03 * np.abs(fd).max()
+
+
+def test_patch_shares_are_the_mesh_fills_at_the_same_pattern() -> None:
+    codes = coupon(0.9, size=10.0)
+    mesh = build_mesh(layout_from_codes(codes), 0.5)
+    elements, share = patch_shares(mesh, codes, (0, 0))
+    assert len(elements) == int((mesh.kind == RESIN_BOTTOM).sum())
+    assert share == pytest.approx(mesh.fills[elements])
