@@ -85,7 +85,7 @@ class OptimizeSettings:
     solver_iterations: int = 3000
     min_step: float = 0.25
     hessian_every: int = HESSIAN_AUTO
-    distance_steps: int = 0
+    distance_steps: int = 4
     distance_trust: float = 0.02
 
 
@@ -401,9 +401,9 @@ def optimize(
             if candidate.distance.max_mm < chosen.distance.max_mm:
                 chosen = candidate
                 improved = True
+                history.append(_record(len(history), chosen, alpha, started, "distance"))
                 break
             alpha /= 2
-        history.append(_record(len(history), chosen, alpha, started))
         if not improved:
             reason = "no distance step lowers the max distance"
             break
@@ -422,10 +422,13 @@ def optimize(
     )
 
 
-def _record(it: int, ev: FoldEval, alpha: float, started: float) -> dict[str, Any]:
+def _record(
+    it: int, ev: FoldEval, alpha: float, started: float, phase: str = "phi"
+) -> dict[str, Any]:
     errors = [ev.phi[p.key] - p.phi for p in tunable(ev.codes) if np.isfinite(ev.phi[p.key])]
     return {
         "iteration": it,
+        "phase": phase,
         "step": alpha,
         **_distance_json(ev),
         "phi_rms_error": round(float(np.sqrt(np.mean(np.square(errors)))), 4),

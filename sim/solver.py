@@ -45,6 +45,10 @@ MAX_BACKTRACKS = 12
 HESSIAN_AUTO = -1
 #: Fewest accepted steps between two factorisations of the projected Hessian under AUTO.
 HESSIAN_MIN_STEPS = 5
+#: AUTO uses the projected Hessian up to this many elements. Its 3n x 3n factor grows faster
+#: than the steps it saves: on the benchmark film it is 1.3x faster at 50 mm (23k elements,
+#: 43 s against 55 s) and 2.4x slower at 100 mm (92k elements, 470 s against 195 s, 3.4 GB).
+HESSIAN_MAX_ELEMENTS = 40_000
 
 #: The 8x8 centring matrix N of Eq. 1.
 N8 = np.eye(8) - np.full((8, 8), 1.0 / 8.0)
@@ -371,7 +375,8 @@ class ShapeMatchingSolver:
                 (:mod:`shrinkfold.sim.hessian`), factorised at the start and again after every
                 k accepted steps. -1 (``HESSIAN_AUTO``): again as soon as the steps since the
                 last factorisation took as long as it did (at least HESSIAN_MIN_STEPS), so
-                at most half the time goes to factorising whatever the part's size.
+                at most half the time goes to factorising; and only for meshes of at most
+                HESSIAN_MAX_ELEMENTS elements (larger ones keep L^-1).
         """
         if method == "lbfgs":
             return self._solve_lbfgs(
@@ -494,6 +499,8 @@ class ShapeMatchingSolver:
         t_start = time.perf_counter()
         times = {"local": 0.0, "global": 0.0, "accel": 0.0, "hessian": 0.0}
         x = state.positions.astype(np.float64).copy()
+        if hessian_every == HESSIAN_AUTO and len(self.hexes) > HESSIAN_MAX_ELEMENTS:
+            hessian_every = 0
         inverse: Callable[[Array], Array] = self.factor
         since_hessian = 0
         hessian_seconds = 0.0  # the last factorisation's time

@@ -54,8 +54,8 @@ Progress = Callable[[str], None]
 #: Bytes per element the solver needs (targets, rotations, factor fill), measured on the bench.
 BYTES_PER_ELEMENT = 6000
 #: What the projected Hessian's factor adds (3n x 3n with 3 x 3 blocks), measured on the
-#: 50 mm gentle bowl (24k elements, 790 MB peak).
-HESSIAN_BYTES_PER_ELEMENT = 30000
+#: 50 mm benchmark film (23k elements, 900 MB peak).
+HESSIAN_BYTES_PER_ELEMENT = 35000
 
 
 @dataclass(frozen=True)
