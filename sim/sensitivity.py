@@ -131,25 +131,12 @@ def fold_sensitivities(
     except CholmodNotPositiveDefiniteError:
         inverse = solver.hessian_inverse(positions)
     R, _ = solver.local(positions)
-    x = np.take(positions, solver.hexes, axis=0)
-    x -= np.einsum("mai->mi", x)[:, None, :] / 8.0
+    x = solver.centred_corners(positions, slice(None))
     residual = x - np.matmul(solver.model.targets, R.transpose(0, 2, 1))  # (m, 8, 3)
-    n = positions.shape[0]
-    out = np.zeros((len(dweights), n, 3))
+    out = np.zeros((len(dweights), *positions.shape))
     for p, (elements, dw) in enumerate(dweights):
         if not len(elements) or not np.any(dw):
             continue
-        contribution = residual[elements] * dw[:, None, None]
-        corners = solver.hexes[elements].reshape(-1)
-        dG = np.asarray(
-            np.stack(
-                [
-                    np.bincount(corners, weights=contribution[:, :, i].reshape(-1), minlength=n)
-                    for i in range(3)
-                ],
-                axis=1,
-            ),
-            dtype=np.float64,
-        )
+        dG = solver.scatter_corners(residual[elements] * dw[:, None, None], elements)
         out[p] = -inverse(dG)
     return out

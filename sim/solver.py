@@ -211,7 +211,7 @@ class ShapeMatchingSolver:
         t0 = time.perf_counter()
         mesh = model.mesh
         hexes = mesh.hexes
-        m, n = mesh.n_elements, mesh.n_vertices
+        n = mesh.n_vertices
         self.model = model
         self.hexes = hexes
         self.weights = model.weights
@@ -226,11 +226,6 @@ class ShapeMatchingSolver:
         L = L + sp.coo_matrix((np.full(k, self.pin_weight), (self.pins, self.pins)), shape=(n, n))
         self.L = L.tocsc()
         self._L_products = self.L.tocsr()  # row-major: L @ x runs twice as fast as from CSC
-        self._corner_vertex = hexes.reshape(-1)
-        # scatter matrix S^T: (n, 8m) sums element-corner rows into vertices
-        self.St = sp.csr_matrix(
-            (np.ones(8 * m), (hexes.reshape(-1), np.arange(8 * m))), shape=(n, 8 * m)
-        )
         self.pin_position = mesh.vertices[self.pins].copy()
         self.factor = _Factor(self.L)
         self._hessian: HessianAssembler | None = None
@@ -257,8 +252,7 @@ class ShapeMatchingSolver:
         energy = 0.0
         for lo in range(0, m, LOCAL_BLOCK):
             block = slice(lo, min(m, lo + LOCAL_BLOCK))
-            x = np.take(positions, self.hexes[block], axis=0)
-            x -= np.einsum("mai->mi", x)[:, None, :] / 8.0
+            x = self.centred_corners(positions, block)
             T = targets[block]
             R_b = polar_rotations(np.matmul(x.transpose(0, 2, 1), T))
             rotated = np.matmul(T, R_b.transpose(0, 2, 1))
@@ -269,14 +263,26 @@ class ShapeMatchingSolver:
             np.multiply(rotated, w[:, None, None], out=weighted[block])
         return R, energy, weighted
 
+    def centred_corners(self, positions: Array, elements: slice | NDArray[np.int64]) -> Array:
+        """(k, 8, 3) corner positions of ``elements`` about each element's centre, mm."""
+        x = np.take(positions, self.hexes[elements], axis=0)
+        x -= np.einsum("mai->mi", x)[:, None, :] / 8.0
+        return x
+
+    def scatter_corners(
+        self, vectors: Array, elements: slice | NDArray[np.int64] = slice(None)
+    ) -> Array:
+        """(n, 3): per-corner vectors (k, 8, 3) of ``elements`` summed into their vertices."""
+        n = self.L.shape[0]
+        corners = self.hexes[elements].reshape(-1)
+        out = np.empty((n, 3))
+        for i in range(3):
+            out[:, i] = np.bincount(corners, weights=vectors[:, :, i].reshape(-1), minlength=n)
+        return out
+
     def _scatter(self, weighted: Array) -> Array:
         """The right-hand side (n, 3): the corners' w T R^T summed into vertices, plus pins."""
-        n = self.L.shape[0]
-        b = np.empty((n, 3))
-        for i in range(3):
-            b[:, i] = np.bincount(
-                self._corner_vertex, weights=weighted[:, :, i].reshape(-1), minlength=n
-            )
+        b = self.scatter_corners(weighted)
         b[self.pins] += self.pin_weight * self.pin_position
         return b
 
@@ -286,12 +292,9 @@ class ShapeMatchingSolver:
         return R, energy
 
     def rhs(self, rotations: Array) -> Array:
-        y = self.weights[:, None, None] * np.matmul(
-            self.model.targets, rotations.transpose(0, 2, 1)
-        )
-        b = self.St @ y.reshape(-1, 3)
-        b[self.pins] += self.pin_weight * self.pin_position
-        return np.asarray(b)
+        """The right-hand side (n, 3) for fixed ``rotations`` (m, 3, 3)."""
+        rotated = np.matmul(self.model.targets, rotations.transpose(0, 2, 1))
+        return self._scatter(self.weights[:, None, None] * rotated)
 
     def global_step(self, rotations: Array) -> Array:
         """Positions (n, 3) minimising E for fixed rotations."""
@@ -319,8 +322,7 @@ class ShapeMatchingSolver:
         the exact Hessian, for sensitivities at a stable fold (where it is positive definite
         but for the rigid rotations about the pins, which a 1e-9 relative shift removes).
         """
-        x = np.take(positions, self.hexes, axis=0)
-        x -= np.einsum("mai->mi", x)[:, None, :] / 8.0
+        x = self.centred_corners(positions, slice(None))
         if self._hessian is None:
             self._hessian = HessianAssembler(self.L, self.hexes)
         H = self._hessian.assemble(self.weights, x, self.model.targets, project)
