@@ -62,10 +62,20 @@ def main() -> int:
     parser.add_argument(
         "--hessian-every",
         type=int,
-        default=0,
-        help="L-BFGS's H0: 0 = L^-1 (default), k = the projected Hessian refreshed every k steps",
+        default=-1,
+        help="L-BFGS's H0: 0 = L^-1, k = a Newton-type inverse refreshed every k steps, "
+        "-1 (default) = refreshed when the steps since cost as much as the refresh",
+    )
+    parser.add_argument(
+        "--newton",
+        choices=["two-level", "full"],
+        default="two-level",
+        help="the Newton-type H0: the projected Hessian on 2 mm cells plus L^-1, or the full one",
     )
     parser.add_argument("--json", action="store_true")
+    parser.add_argument(
+        "--progress", type=int, default=0, help="print the gradient every K steps to stderr"
+    )
     args = parser.parse_args()
     started = time.perf_counter()
     cal = load_calibration()
@@ -74,12 +84,26 @@ def main() -> int:
     model = build_model(mesh, material_from_calibration(cal))
     solver = ShapeMatchingSolver(model)
     factor_s = solver.timings["factor"]
-    method = {} if args.method is None else {"method": args.method}
+    method: dict[str, object] = {} if args.method is None else {"method": args.method}
+    if args.progress > 0:
+        every = args.progress
+        t0 = time.perf_counter()
+
+        def report(it: int, energy: float, grad: float) -> None:
+            if it % every == 0:
+                print(
+                    f"step {it}: E {energy:.6g}, |G| {grad:.3g}, {time.perf_counter() - t0:.0f} s",
+                    file=sys.stderr,
+                    flush=True,
+                )
+
+        method["callback"] = report
     result = solver.solve(
         State(mesh.vertices),
         max_iterations=args.max_iterations,
         tol=1e-6,
         hessian_every=args.hessian_every,
+        newton=args.newton,
         **method,
     )
     total = time.perf_counter() - started
@@ -102,6 +126,7 @@ def main() -> int:
         "backend": solver.factor.backend,
         "method": args.method or "default",
         "hessian_every": args.hessian_every,
+        "newton": args.newton if args.hessian_every else "none",
     }
     if not args.json:
         for k, v in figures.items():

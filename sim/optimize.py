@@ -73,7 +73,7 @@ class OptimizeSettings:
         solver_iterations: cap of each warm-started solve.
         min_step: smallest damping factor tried before giving up on a step.
         hessian_every: the solves' L-BFGS preconditioner (ShapeMatchingSolver.solve; default
-            the projected Hessian, refreshed when the steps took as long as its factorisation).
+            the two-level Newton-type inverse, refreshed when the steps took as long as it).
         distance_steps: Gauss-Newton steps on the fold's distance to the target at most, after
             the caliper-phi loop (sim/sensitivity.py; 0 = none).
         distance_trust: the largest change of any patch's requested phi in one such step.

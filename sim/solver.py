@@ -30,12 +30,16 @@ from typing import Any, Literal
 import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
+from shrinkfold.sim.coarse import CoarseSpace, two_level_inverse
 from shrinkfold.sim.hessian import HessianAssembler
 from shrinkfold.sim.model import Model
 
 Array = NDArray[np.float64]
 
 Method = Literal["anderson", "lbfgs"]
+#: L-BFGS's Newton-type H0: the projected Hessian on a coarse space plus L^-1 (two-level), or
+#: the full projected Hessian.
+Newton = Literal["two-level", "full"]
 
 #: Armijo sufficient-decrease constant and the most halvings of the step per iteration.
 ARMIJO_C = 1e-4
@@ -45,10 +49,15 @@ MAX_BACKTRACKS = 12
 HESSIAN_AUTO = -1
 #: Fewest accepted steps between two factorisations of the projected Hessian under AUTO.
 HESSIAN_MIN_STEPS = 5
+#: AUTO refreshes once the steps since the last refresh took this many times as long as it.
+HESSIAN_BALANCE = 2.0
 #: AUTO uses the projected Hessian up to this many elements. Its 3n x 3n factor grows faster
 #: than the steps it saves: on the benchmark film it is 1.3x faster at 50 mm (23k elements,
 #: 43 s against 55 s) and 2.4x slower at 100 mm (92k elements, 470 s against 195 s, 3.4 GB).
 HESSIAN_MAX_ELEMENTS = 40_000
+#: Coarse-cell edge of the two-level H0, mm (4 element columns at 0.5 mm; 1 mm and 4 mm cells
+#: took 1.3x as many steps on the 50 mm benchmark film).
+COARSE_CELL_MM = 2.0
 
 #: The 8x8 centring matrix N of Eq. 1.
 N8 = np.eye(8) - np.full((8, 8), 1.0 / 8.0)
@@ -230,6 +239,7 @@ class ShapeMatchingSolver:
         self.factor = _Factor(self.L)
         self._hessian: HessianAssembler | None = None
         self._hessian_factor: _Factor | None = None
+        self._coarse: CoarseSpace | None = None
         self.timings: dict[str, float] = {"factor": time.perf_counter() - t0}
 
     def retarget(self, model: Model) -> None:
@@ -343,6 +353,22 @@ class ShapeMatchingSolver:
 
         return apply
 
+    def two_level_inverse(self, positions: Array) -> Callable[[Array], Array]:
+        """Apply the two-level H0^-1 = L^-1 + P H_c^-1 P^T at ``positions`` to (n, 3) arrays
+        (:mod:`shrinkfold.sim.coarse`; the coarse factor is reused, as in hessian_inverse)."""
+        mesh = self.model.mesh
+        if self._coarse is None:
+            ratio = max(1, round(COARSE_CELL_MM / mesh.element_mm))
+            self._coarse = CoarseSpace(self.hexes, mesh.column, mesh.n_vertices, ratio)
+        Hc = self._coarse.assemble(
+            positions, self.weights, self.model.targets, self.pins, self.pin_weight
+        )
+        # the rigid rotations about the pins are (nearly) free: a 1e-9 relative shift. A fresh
+        # factor each time: it is small, and CHOLMOD's in-place refactorisation of this
+        # pattern reported a positive definite H_c as indefinite.
+        Hc = (Hc + 1e-9 * float(Hc.diagonal().mean()) * sp.identity(Hc.shape[0])).tocsc()
+        return two_level_inverse(self._coarse, _Factor(Hc), self.factor, positions)
+
     # -- iteration -------------------------------------------------------------------------
 
     def solve(
@@ -357,6 +383,7 @@ class ShapeMatchingSolver:
         method: Method = "lbfgs",
         history: int = 8,
         hessian_every: int = 0,
+        newton: Newton = "two-level",
     ) -> SolveResult:
         """Minimise E from ``state``.
 
@@ -373,12 +400,14 @@ class ShapeMatchingSolver:
             method: ``"lbfgs"`` (L-BFGS with H0 = L^-1 and an Armijo line search) or
                 ``"anderson"`` (Anderson-accelerated local/global iteration).
             history: L-BFGS history length (correction pairs kept; 0 = plain local/global).
-            hessian_every: L-BFGS only. 0: H0 = L^-1. k > 0: H0 = the projected Hessian
-                (:mod:`shrinkfold.sim.hessian`), factorised at the start and again after every
-                k accepted steps. -1 (``HESSIAN_AUTO``): again as soon as the steps since the
-                last factorisation took as long as it did (at least HESSIAN_MIN_STEPS), so
-                at most half the time goes to factorising; and only for meshes of at most
-                HESSIAN_MAX_ELEMENTS elements (larger ones keep L^-1).
+            hessian_every: L-BFGS only. 0: H0 = L^-1. k > 0: H0 = a Newton-type inverse
+                (``newton``), factorised at the start and again after every k accepted steps.
+                -1 (``HESSIAN_AUTO``): again as soon as the steps since the last factorisation
+                took as long as it did (at least HESSIAN_MIN_STEPS), so at most half the time
+                goes to factorising.
+            newton: ``"two-level"`` (:mod:`shrinkfold.sim.coarse`, any size) or ``"full"``
+                (the projected Hessian of :mod:`shrinkfold.sim.hessian`; under AUTO only up to
+                HESSIAN_MAX_ELEMENTS elements, larger meshes keep L^-1).
         """
         if method == "lbfgs":
             return self._solve_lbfgs(
@@ -390,6 +419,7 @@ class ShapeMatchingSolver:
                 callback,
                 stall_window,
                 hessian_every,
+                newton,
             )
         if method != "anderson":
             raise ValueError(f"unknown method {method!r}")
@@ -491,6 +521,7 @@ class ShapeMatchingSolver:
         callback: Callable[[int, float, float], None] | None,
         stall_window: int,
         hessian_every: int = 0,
+        newton: Newton = "two-level",
     ) -> SolveResult:
         """L-BFGS on E(x) = min_R E(x, R), H0 = L^-1 (see the module docstring).
 
@@ -501,8 +532,13 @@ class ShapeMatchingSolver:
         t_start = time.perf_counter()
         times = {"local": 0.0, "global": 0.0, "accel": 0.0, "hessian": 0.0}
         x = state.positions.astype(np.float64).copy()
-        if hessian_every == HESSIAN_AUTO and len(self.hexes) > HESSIAN_MAX_ELEMENTS:
+        if (
+            newton == "full"
+            and hessian_every == HESSIAN_AUTO
+            and len(self.hexes) > HESSIAN_MAX_ELEMENTS
+        ):
             hessian_every = 0
+        newton_inverse = self.two_level_inverse if newton == "two-level" else self.hessian_inverse
         inverse: Callable[[Array], Array] = self.factor
         since_hessian = 0
         hessian_seconds = 0.0  # the last factorisation's time
@@ -530,10 +566,10 @@ class ShapeMatchingSolver:
                 or (
                     hessian_every == HESSIAN_AUTO
                     and since_hessian >= HESSIAN_MIN_STEPS
-                    and steps_seconds >= hessian_seconds
+                    and steps_seconds >= HESSIAN_BALANCE * hessian_seconds
                 )
             ):
-                inverse = self.hessian_inverse(x)
+                inverse = newton_inverse(x)
                 since_hessian, steps_seconds = 0, 0.0
                 hessian_seconds = time.perf_counter() - t_step
                 times["hessian"] += hessian_seconds

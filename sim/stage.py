@@ -32,7 +32,14 @@ from shrinkfold.sim.output import (
     screen_bounds,
     write_ply,
 )
-from shrinkfold.sim.solver import HESSIAN_AUTO, Method, ShapeMatchingSolver, SolveResult, State
+from shrinkfold.sim.solver import (
+    HESSIAN_AUTO,
+    Method,
+    Newton,
+    ShapeMatchingSolver,
+    SolveResult,
+    State,
+)
 
 from shrinkfold.calibration import Calibration
 from shrinkfold.codes import Codes
@@ -53,9 +60,12 @@ Progress = Callable[[str], None]
 
 #: Bytes per element the solver needs (targets, rotations, factor fill), measured on the bench.
 BYTES_PER_ELEMENT = 6000
-#: What the projected Hessian's factor adds (3n x 3n with 3 x 3 blocks), measured on the
+#: What the full projected Hessian's factor adds (3n x 3n with 3 x 3 blocks), measured on the
 #: 50 mm benchmark film (23k elements, 900 MB peak).
 HESSIAN_BYTES_PER_ELEMENT = 35000
+#: What the two-level H0 adds: its assembly's block temporaries (a fixed size) and the coarse
+#: factor (measured: 50 mm benchmark film 190 -> 376 MB peak).
+TWO_LEVEL_BYTES = 250 * 2**20
 
 
 @dataclass(frozen=True)
@@ -72,10 +82,13 @@ class SimSettings:
     method: Method = "lbfgs"
     history: int = 8
     anderson: int = 6
-    #: L-BFGS's H0 on the last heating step: 0 = L^-1, k = the projected Hessian refreshed
-    #: every k steps, -1 = refreshed when the steps took as long as the factorisation
-    #: (shrinkfold.sim.hessian; the earlier steps, to a loose tolerance, do not pay for it)
+    #: L-BFGS's H0 on the last heating step: 0 = L^-1, k = a Newton-type inverse refreshed
+    #: every k steps, -1 = refreshed when the steps took as long as the refresh (the earlier
+    #: steps, to a loose tolerance, do not pay for it)
     hessian_every: int = HESSIAN_AUTO
+    #: which Newton-type inverse: "two-level" (shrinkfold.sim.coarse) or "full"
+    #: (shrinkfold.sim.hessian)
+    newton: Newton = "two-level"
 
 
 def material_from_calibration(calibration: Calibration, codes: Codes | None = None) -> Material:
@@ -111,7 +124,7 @@ def _available_bytes() -> int:
 
 def check_memory(layout: Layout, settings: SimSettings) -> bool:
     """Refuse, before building, a mesh that would not fit in memory; False when it fits but
-    the projected Hessian's factor would not (the solver then keeps H0 = L^-1)."""
+    the Newton-type inverse would not (the solver then keeps H0 = L^-1)."""
     _, elements = estimate_size(layout, settings.element_mm, settings.film_layers)
     need = elements * BYTES_PER_ELEMENT
     have = _available_bytes() // 2
@@ -122,7 +135,8 @@ def check_memory(layout: Layout, settings: SimSettings) -> bool:
             f"{need / 2**30:.1f} GiB, {have / 2**30:.1f} GiB is free; use --element-mm "
             f"{math.ceil(coarser * 100) / 100:g} or coarser"
         )
-    return need + elements * HESSIAN_BYTES_PER_ELEMENT <= have
+    extra = elements * HESSIAN_BYTES_PER_ELEMENT if settings.newton == "full" else TWO_LEVEL_BYTES
+    return need + extra <= have
 
 
 def align_rigid(moving: Array, fixed: Array) -> tuple[Array, Array]:
@@ -227,7 +241,8 @@ def simulate_layout(
             grad_reference=reference,
             method=settings.method,
             history=settings.history,
-            hessian_every=settings.hessian_every if last else 0,
+            hessian_every=settings.hessian_every,
+            newton=settings.newton,
         )
         positions = result.state.positions
         total += result.iterations

@@ -92,11 +92,18 @@ def test_projected_element_hessian_is_positive_semidefinite(
     assert np.linalg.eigvalsh(H).min() > -1e-10
 
 
-def test_newton_preconditioned_lbfgs_reaches_the_same_fold_in_fewer_steps() -> None:
+@pytest.mark.parametrize("kind", ["full", "two-level"])
+def test_newton_preconditioned_lbfgs_reaches_the_same_fold_in_fewer_steps(kind: str) -> None:
     mesh = build_mesh(layout_from_codes(coupon(1.0, size=10.0)), 0.5)
     solver = ShapeMatchingSolver(build_model(mesh, MATERIAL))
     plain = solver.solve(State(mesh.vertices), max_iterations=3000, tol=1e-7)
-    newton = solver.solve(State(mesh.vertices), max_iterations=3000, tol=1e-7, hessian_every=10)
+    newton = solver.solve(
+        State(mesh.vertices),
+        max_iterations=3000,
+        tol=1e-7,
+        hessian_every=10,
+        newton=kind,  # type: ignore[arg-type]
+    )
     assert plain.converged and newton.converged
     assert newton.iterations < plain.iterations / 3
     assert np.all(np.diff(newton.energy) <= 1e-12 * newton.energy[0])  # energy never rises

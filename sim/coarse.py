@@ -1,0 +1,258 @@
+"""A two-level Newton-type preconditioner: the projected Hessian on a coarse space, L^-1 below it.
+
+Why: L-BFGS with H0 = L^-1 needs ~1000 steps on a film (L freezes the rotations, so it is far
+stiffer than E in bending), and the full projected Hessian (:mod:`shrinkfold.sim.hessian`) cuts
+that fivefold but its 3n x 3n factor costs more than the steps it saves beyond ~40k elements.
+Bending is smooth, so it lives on a coarse space; what is left is local and L^-1 handles it.
+
+Coarse space: a grid of nodes every ``ratio`` element columns; each node carries a small rigid
+motion (translation t and rotation w, 6 dofs) of the film around it, blended by the nodes'
+bilinear hat functions phi_c of the rest (x, y):
+
+    dx_v = sum_c phi_c(v) (t_c + w_c x (x_v - xbar_c)),   xbar_c = the hat-weighted centre.
+
+A rotation per node (rather than three translations per node and vertex layer) carries the
+through-thickness shear of a bent film, so the coarse space does not lock in bending.
+H_c = P^T H P is assembled element by element (P_e^T H_e P_e, H_e = w (N (x) I_3 - B B^T) with
+B the projected twist factors), summed per coarse cell, and factorised (6 dofs per node: 16k
+dofs for a 100 mm film at 2 mm, against 360k for the full Hessian). The preconditioner is the
+additive two-level one, H0^-1 = L^-1 + P H_c^-1 P^T: symmetric positive definite, one fine
+CHOLMOD solve plus two sparse products with the hats and a small coarse solve per step.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import NDArray
+from shrinkfold.sim.hessian import twist_factors
+
+Array = NDArray[np.float64]
+
+#: Elements per block of the coarse assembly (three (block, 24, 24) float64 arrays: 110 MB).
+COARSE_BLOCK = 8192
+#: Corner offsets (di, dj) of a cell's four nodes, in the order of the element blocks' k.
+NODE_OFFSETS = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], dtype=np.int64)
+#: Element corners' in-plane offsets in cell units (the hex vertex order of the mesh).
+CORNER_OFFSETS = np.array(
+    [[0, 0], [1, 0], [1, 1], [0, 1], [0, 0], [1, 0], [1, 1], [0, 1]], dtype=np.int64
+)
+
+
+def _cross(a: Array, b: Array) -> Array:
+    """Row-wise a x b for (k, 3) arrays (np.cross is several times slower on short rows)."""
+    out = np.empty_like(a)
+    out[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
+    out[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
+    out[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    return out
+
+
+class CoarseSpace:
+    """The hats, the per-element blocks and the fixed pattern of H_c.
+
+    Args:
+        hexes: (m, 8) vertex indices.
+        columns: (m, 2) the elements' cell indices (ix, iy).
+        n_vertices: n.
+        ratio: element columns per coarse cell (>= 1).
+    """
+
+    def __init__(
+        self, hexes: NDArray[np.int64], columns: NDArray[np.int64], n_vertices: int, ratio: int
+    ) -> None:
+        if ratio < 1:
+            raise ValueError(f"coarse ratio {ratio}: must be >= 1")
+        self.hexes = hexes
+        m = len(hexes)
+        cell = columns // ratio  # (m, 2)
+        # in-plane position of every corner within its element's cell, in cell units
+        frac = (columns[:, None, :] + CORNER_OFFSETS[None] - ratio * cell[:, None, :]) / ratio
+        fx, fy = frac[..., 0], frac[..., 1]
+        self.corner_weights = np.stack(
+            [(1 - fx) * (1 - fy), fx * (1 - fy), fx * fy, (1 - fx) * fy], axis=-1
+        )  # (m, 8, 4)
+        width = int(cell[:, 0].max()) + 2
+        node_key = (cell[:, None, 1] + NODE_OFFSETS[None, :, 1]) * width + (
+            cell[:, None, 0] + NODE_OFFSETS[None, :, 0]
+        )
+        used, node = np.unique(node_key.reshape(-1), return_inverse=True)
+        self.element_nodes = node.reshape(m, 4)
+        self.n_nodes = len(used)
+        # the hats per vertex, from the first element corner that holds it (all agree)
+        corner_vertex = hexes.reshape(-1)
+        _, first = np.unique(corner_vertex, return_index=True)
+        e, a = np.divmod(first, 8)
+        rows = np.repeat(np.arange(n_vertices), 4)
+        cols = self.element_nodes[e].reshape(-1)
+        vals = self.corner_weights[e, a].reshape(-1)
+        keep = vals > 0.0
+        self.phi = sp.csr_matrix(
+            (vals[keep], (rows[keep], cols[keep])), shape=(n_vertices, self.n_nodes)
+        )
+        self.phi_t = self.phi.T.tocsr()
+        self.mass = np.asarray(self.phi.sum(axis=0)).ravel()
+        # the elements of each cell, padded to the fullest cell (pads index element m, weight
+        # 0): a cell's sum over its elements is then one matrix product with a long inner axis
+        cell_key = cell[:, 1] * width + cell[:, 0]
+        self.order = np.argsort(cell_key, kind="stable")
+        cells, self.cell_of, count = np.unique(
+            cell_key[self.order], return_inverse=True, return_counts=True
+        )
+        self.n_cells = len(cells)
+        starts = np.concatenate([[0], np.cumsum(count)[:-1]])
+        self.cell_elements = np.full((self.n_cells, int(count.max())), m, dtype=np.int64)
+        rank = np.arange(m) - starts[self.cell_of]
+        self.cell_elements[self.cell_of, rank] = self.order
+        first_element = np.searchsorted(self.cell_of, np.arange(self.n_cells))
+        cell_nodes = self.element_nodes[self.order[first_element]]  # (cells, 4)
+        dofs = (6 * cell_nodes[:, :, None] + np.arange(6)[None, None, :]).reshape(-1, 24)
+        r = np.repeat(dofs, 24, axis=1).reshape(-1)
+        c = np.tile(dofs, (1, 24)).reshape(-1)
+        size = 6 * self.n_nodes
+        pattern = sp.csc_matrix((np.ones(len(r)), (r, c)), shape=(size, size))
+        pattern.sort_indices()
+        keys = np.repeat(np.arange(size), np.diff(pattern.indptr)).astype(np.int64) * size
+        keys += pattern.indices
+        self._slot = np.searchsorted(keys, c.astype(np.int64) * size + r)
+        self._indices, self._indptr = pattern.indices, pattern.indptr
+        self.size = size
+
+    # -- the prolongation P (3n x 6 nc), matrix-free -------------------------------------------
+
+    def centres(self, positions: Array) -> Array:
+        """(nc, 3) the hat-weighted centre of each node's film, mm."""
+        return np.asarray(np.asarray(self.phi_t @ positions) / self.mass[:, None])
+
+    def restrict(self, q: Array, positions: Array, centres: Array) -> Array:
+        """P^T q: (n, 3) vertex vectors to (nc, 6) node forces and torques."""
+        t = np.asarray(self.phi_t @ q)
+        w = np.asarray(self.phi_t @ _cross(positions, q)) - _cross(centres, t)
+        return np.concatenate([t, w], axis=1)
+
+    def prolong(self, y: Array, positions: Array, centres: Array) -> Array:
+        """P y: (nc, 6) node motions to (n, 3) vertex displacements."""
+        t, w = y[:, :3], y[:, 3:]
+        return np.asarray(
+            self.phi @ (t - _cross(w, centres)) + _cross(np.asarray(self.phi @ w), positions)
+        )
+
+    # -- H_c = P^T H P ------------------------------------------------------------------------
+
+    def _rotation_columns(
+        self, elements: NDArray[np.int64], corners: Array, centres: Array
+    ) -> Array:
+        """(k, 8, 3, 4, 3) the rotation columns of P_e: S[a, i, k, j] = phi_ak (-[r_ak]x)_ij,
+        r_ak = corner a's position (``corners`` (k, 8, 3), mm) - node k's centre."""
+        phi = self.corner_weights[elements]  # (k, 8, 4)
+        r = corners[:, :, None, :] - centres[self.element_nodes[elements]][:, None, :, :]
+        S = np.zeros((len(elements), 8, 3, 4, 3))
+        # w x r = -[r]x w: row i, column j
+        for i, j, axis, sign in ((0, 1, 2, 1), (0, 2, 1, -1), (1, 0, 2, -1), (1, 2, 0, 1),
+                                 (2, 0, 1, 1), (2, 1, 0, -1)):  # fmt: skip
+            S[:, :, i, :, j] = sign * phi * r[..., axis]
+        return S
+
+    def _cell_blocks(
+        self, padded: NDArray[np.int64], positions: Array, centres: Array, weights: Array,
+        targets: Array,
+    ) -> Array:  # fmt: skip
+        """(b, 24, 24) sum over each cell's elements of P_e^T H_e P_e, for the cells' padded
+        element lists ``padded`` (b, per_cell). P_e's translation columns are phi (x) I_3, so
+        the product is formed by blocks (tt, tr, rr) rather than from a (24, 24) P_e."""
+        m = len(self.hexes)
+        b, per_cell = padded.shape
+        real = padded < m
+        elements = np.where(real, padded, 0).reshape(-1)
+        k = len(elements)
+        corners = positions[self.hexes[elements]]  # (k, 8, 3)
+        root_w = np.sqrt(np.where(real.reshape(-1), weights[elements], 0.0))
+        phi = self.corner_weights[elements]
+        S = self._rotation_columns(elements, corners, centres)
+        centred = corners - corners.mean(axis=1, keepdims=True)
+        B = twist_factors(centred, targets[elements]) * root_w[:, None, None]  # (k, 24, 3)
+        # C = P_e^T B (B is centred over the corners, so phi needs no centring here)
+        Ct = np.matmul(phi.transpose(0, 2, 1), B.reshape(k, 8, 9)).reshape(k, 4, 3, 3)
+        Cr = np.matmul(S.reshape(k, 24, 12).transpose(0, 2, 1), B).reshape(k, 4, 3, 3)
+        C4 = np.concatenate([Ct, Cr], axis=2).reshape(b, per_cell, 24, 3)
+        C = C4.transpose(0, 2, 1, 3).reshape(b, 24, 3 * per_cell)
+        # N (x) I_3 part: the centred, weighted columns, stacked per cell
+        phi_c = (phi - phi.mean(axis=1, keepdims=True)) * root_w[:, None, None]
+        S -= S.mean(axis=1, keepdims=True)
+        S *= root_w[:, None, None, None, None]
+        phi_cell = phi_c.reshape(b, per_cell * 8, 4)
+        tt = np.matmul(phi_cell.transpose(0, 2, 1), phi_cell)  # (b, k, l)
+        tr = np.matmul(phi_cell.transpose(0, 2, 1), S.reshape(b, per_cell * 8, 36))
+        tr = tr.reshape(b, 4, 3, 4, 3)  # (k, d, l, j)
+        rows = S.reshape(b, per_cell * 24, 12)
+        rr = np.matmul(rows.transpose(0, 2, 1), rows).reshape(b, 4, 3, 4, 3)
+        blocks = np.zeros((b, 4, 6, 4, 6))
+        for d in range(3):
+            blocks[:, :, d, :, d] = tt
+        blocks[:, :, :3, :, 3:] = tr
+        blocks[:, :, 3:, :, :3] = tr.transpose(0, 3, 4, 1, 2)
+        blocks[:, :, 3:, :, 3:] = rr
+        A = blocks.reshape(b, 24, 24)
+        A -= np.matmul(C, C.transpose(0, 2, 1))
+        return A
+
+    def assemble(
+        self,
+        positions: Array,
+        weights: Array,
+        targets: Array,
+        pins: NDArray[np.int64],
+        pin_weight: float,
+    ) -> sp.csc_matrix:
+        """H_c (6 nc, 6 nc): P^T (half the projected Hessian, pins included) P at ``positions``.
+
+        Args:
+            positions: (n, 3) mm. weights: (m,). targets: (m, 8, 3) centred target shapes, mm.
+            pins: pinned vertices; pin_weight: their spring (on the translations, as in L).
+        """
+        centres = self.centres(positions)
+        sums = np.empty((self.n_cells, 24, 24))
+        step = max(1, COARSE_BLOCK // self.cell_elements.shape[1])
+        for lo in range(0, self.n_cells, step):
+            sums[lo : lo + step] = self._cell_blocks(
+                self.cell_elements[lo : lo + step], positions, centres, weights, targets
+            )
+        data = np.bincount(self._slot, weights=sums.reshape(-1), minlength=len(self._indices))
+        H = sp.csc_matrix((data, self._indices, self._indptr), shape=(self.size, self.size))
+        # the pins' springs act on the translations of their vertices
+        rows = np.zeros((len(pins), 3, self.size))
+        pin_pos = positions[pins]
+        for p, v in enumerate(pins):
+            lo_, hi_ = self.phi.indptr[v], self.phi.indptr[v + 1]
+            for c, f in zip(self.phi.indices[lo_:hi_], self.phi.data[lo_:hi_], strict=True):
+                r = pin_pos[p] - centres[c]
+                rows[p, :, 6 * c : 6 * c + 3] = f * np.eye(3)
+                rows[p, :, 6 * c + 3 : 6 * c + 6] = -f * _skew(r)
+        Pp = sp.csr_matrix(rows.reshape(-1, self.size))
+        H = H + pin_weight * (Pp.T @ Pp)
+        return sp.csc_matrix(H)
+
+
+def _skew(r: Array) -> Array:
+    """[r]x, the 3 x 3 matrix of r x ."""
+    return np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])
+
+
+def two_level_inverse(
+    space: CoarseSpace,
+    coarse_solve: Callable[[Array], Array],
+    fine_solve: Callable[[Array], Array],
+    positions: Array,
+) -> Callable[[Array], Array]:
+    """H0^-1 q = L^-1 q + P H_c^-1 P^T q for (n, 3) arrays q, with P taken at ``positions``."""
+    x = positions.copy()
+    centres = space.centres(x)
+
+    def apply(q: Array) -> Array:
+        z = np.asarray(fine_solve(q))
+        y = coarse_solve(space.restrict(q, x, centres).reshape(-1)).reshape(-1, 6)
+        return z + space.prolong(y, x, centres)
+
+    return apply
