@@ -49,8 +49,14 @@ MAX_BACKTRACKS = 12
 HESSIAN_AUTO = -1
 #: Fewest accepted steps between two factorisations of the projected Hessian under AUTO.
 HESSIAN_MIN_STEPS = 5
-#: AUTO refreshes once the steps since the last refresh took this many times as long as it.
+#: AUTO refreshes once the steps since the last refresh cost this many times as much as it.
 HESSIAN_BALANCE = 2.0
+#: A refresh's cost in energy evaluations (local steps), the unit AUTO counts in so that a
+#: solve does not depend on the machine's speed or load. Two-level: measured 6-7 on the
+#: benchmark film at 50 and 100 mm. Full: its factor grows faster than n, about one
+#: evaluation per 700 elements (measured 23 s against 0.17 s per step at 92k elements).
+TWO_LEVEL_REFRESH_EVALUATIONS = 7.0
+FULL_REFRESH_ELEMENTS_PER_EVALUATION = 700.0
 #: AUTO uses the projected Hessian up to this many elements. Its 3n x 3n factor grows faster
 #: than the steps it saves: on the benchmark film it is 1.3x faster at 50 mm (23k elements,
 #: 43 s against 55 s) and 2.4x slower at 100 mm (92k elements, 470 s against 195 s, 3.4 GB).
@@ -403,8 +409,9 @@ class ShapeMatchingSolver:
             hessian_every: L-BFGS only. 0: H0 = L^-1. k > 0: H0 = a Newton-type inverse
                 (``newton``), factorised at the start and again after every k accepted steps.
                 -1 (``HESSIAN_AUTO``): again as soon as the steps since the last factorisation
-                took as long as it did (at least HESSIAN_MIN_STEPS), so at most half the time
-                goes to factorising.
+                cost HESSIAN_BALANCE times as much as the refresh (at least HESSIAN_MIN_STEPS;
+                costs counted in energy evaluations, so the result does not depend on the
+                machine's speed), so about a third of the time goes to refreshing.
             newton: ``"two-level"`` (:mod:`shrinkfold.sim.coarse`, any size) or ``"full"``
                 (the projected Hessian of :mod:`shrinkfold.sim.hessian`; under AUTO only up to
                 HESSIAN_MAX_ELEMENTS elements, larger meshes keep L^-1).
@@ -541,8 +548,15 @@ class ShapeMatchingSolver:
         newton_inverse = self.two_level_inverse if newton == "two-level" else self.hessian_inverse
         inverse: Callable[[Array], Array] = self.factor
         since_hessian = 0
-        hessian_seconds = 0.0  # the last factorisation's time
-        steps_seconds = 0.0  # time of the steps since then
+        refresh_cost = (
+            TWO_LEVEL_REFRESH_EVALUATIONS
+            if newton == "two-level"
+            else max(
+                TWO_LEVEL_REFRESH_EVALUATIONS,
+                len(self.hexes) / FULL_REFRESH_ELEMENTS_PER_EVALUATION,
+            )
+        )
+        evaluations = 0  # energy evaluations since the last refresh
         t = time.perf_counter()
         R, E, weighted = self._energy(x)
         times["local"] += time.perf_counter() - t
@@ -566,14 +580,12 @@ class ShapeMatchingSolver:
                 or (
                     hessian_every == HESSIAN_AUTO
                     and since_hessian >= HESSIAN_MIN_STEPS
-                    and steps_seconds >= HESSIAN_BALANCE * hessian_seconds
+                    and evaluations >= HESSIAN_BALANCE * refresh_cost
                 )
             ):
                 inverse = newton_inverse(x)
-                since_hessian, steps_seconds = 0, 0.0
-                hessian_seconds = time.perf_counter() - t_step
-                times["hessian"] += hessian_seconds
-                t_step = time.perf_counter()
+                since_hessian, evaluations = 0, 0
+                times["hessian"] += time.perf_counter() - t_step
             # two-loop recursion: d = -H G with H0 = L^-1 (or the projected Hessian's inverse)
             t = time.perf_counter()
             q = G.copy()
@@ -612,6 +624,7 @@ class ShapeMatchingSolver:
                     t = time.perf_counter()
                     x_t = x + step * d
                     R_t, E_t, weighted_t = self._energy(x_t)
+                    evaluations += 1
                     times["local"] += time.perf_counter() - t
                     # the local/global step never raises E: at the rounding level accept
                     # "not higher" rather than stall on an unmeasurable decrease
@@ -643,7 +656,6 @@ class ShapeMatchingSolver:
                     rho.pop(0)
             x, R, E, G = x_t, R_t, E_t, G_t
             times["accel"] += time.perf_counter() - t
-            steps_seconds += time.perf_counter() - t_step
             grad = float(np.sqrt(_dot(G, G)))
             energies.append(E)
             grads.append(grad)

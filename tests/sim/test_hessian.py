@@ -110,3 +110,24 @@ def test_newton_preconditioned_lbfgs_reaches_the_same_fold_in_fewer_steps(kind: 
     assert np.abs(newton.state.positions - plain.state.positions).max() < 1e-4
     assert newton.timings["hessian"] > 0.0
     assert newton.energy[-1] == pytest.approx(plain.energy[-1], rel=1e-8)
+
+
+def test_automatic_refresh_does_not_depend_on_the_machines_speed() -> None:
+    # AUTO counts its costs in energy evaluations, not seconds: a solve whose energy
+    # evaluations are slowed down must take exactly the same steps
+    import time
+
+    mesh = build_mesh(layout_from_codes(coupon(1.0, size=8.0)), 0.5)
+    solver = ShapeMatchingSolver(build_model(mesh, MATERIAL))
+    fast = solver.solve(State(mesh.vertices), max_iterations=3000, hessian_every=-1)
+    energy = solver._energy
+
+    def slowed(positions: np.ndarray):  # type: ignore[no-untyped-def]
+        time.sleep(0.01)
+        return energy(positions)
+
+    solver._energy = slowed  # type: ignore[method-assign]
+    slow = solver.solve(State(mesh.vertices), max_iterations=3000, hessian_every=-1)
+    assert slow.timings["local"] > fast.timings["local"] + 0.005 * slow.iterations
+    assert fast.iterations == slow.iterations
+    assert np.array_equal(fast.state.positions, slow.state.positions)
