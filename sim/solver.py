@@ -18,6 +18,10 @@ per trial) keeps the energy monotone. On connected 25-50 mm parts, where Anderso
 1e-4 of the initial gradient (soft bending modes), it converges in a fraction of the iterations.
 With an empty history the direction is exactly the local/global step, which never raises E, so
 it is also the fallback when a quasi-Newton direction fails.
+
+``hessian_every`` replaces L^-1 as H0 by a Newton-type inverse that knows the rotations: the
+two-level one of :mod:`shrinkfold.sim.coarse` (the projected Hessian on a 2 mm coarse space plus
+L^-1; the default of the builds) or the full projected Hessian of :mod:`shrinkfold.sim.hessian`.
 """
 
 from __future__ import annotations

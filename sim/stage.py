@@ -78,13 +78,13 @@ class SimSettings:
     ramp_tol: float = 1e-2
     max_iterations: int = 1500
     tol: float = 1e-6
-    #: "lbfgs" (L-BFGS, H0 = L^-1, the default) or "anderson" (Anderson-accelerated local/global)
+    #: "lbfgs" (L-BFGS, the default) or "anderson" (Anderson-accelerated local/global)
     method: Method = "lbfgs"
     history: int = 8
     anderson: int = 6
-    #: L-BFGS's H0 on the last heating step: 0 = L^-1, k = a Newton-type inverse refreshed
-    #: every k steps, -1 = refreshed when the steps took as long as the refresh (the earlier
-    #: steps, to a loose tolerance, do not pay for it)
+    #: L-BFGS's H0 on every heating step: 0 = L^-1, k = a Newton-type inverse refreshed every
+    #: k steps, -1 = refreshed when the steps since cost twice the refresh (the two-level
+    #: inverse pays on the early, loosely converged steps too: bowl 388 -> 175 iterations)
     hessian_every: int = HESSIAN_AUTO
     #: which Newton-type inverse: "two-level" (shrinkfold.sim.coarse) or "full"
     #: (shrinkfold.sim.hessian)

@@ -1,39 +1,50 @@
-"""The surface mapping of the source being built (one build per process at a time).
+"""The surface mapping of the source being built.
 
 ``build.load_source`` calls :func:`begin` for every SOURCE, so a codes-only build never sees the
 mapping of an earlier surface build; the mapper records its result with :func:`record`, and the
-build folder writer reads it with :func:`current`. No numpy here: imported by ``build``.
+build folder writer reads it with :func:`current`. The state is a context variable, so builds in
+different threads (a FreeCAD panel's worker beside a script) or asyncio tasks do not see each
+other's mapping. No numpy here: imported by ``build``.
 """
 
 from __future__ import annotations
 
+from contextvars import ContextVar
+from dataclasses import dataclass, replace
 from typing import Any
 
-_STATE: dict[str, Any] = {"map": None, "calibration": None, "units": "mm"}
+
+@dataclass(frozen=True)
+class _BuildState:
+    mapping: Any = None
+    calibration: str | None = None
+    units: str = "mm"
+
+
+_NO_BUILD = _BuildState()  # frozen, so safe to share as the default
+_STATE: ContextVar[_BuildState] = ContextVar("shrinkfold_build_state", default=_NO_BUILD)
 
 
 def begin(calibration: str | None = None, units: str = "mm") -> None:
     """Start a new source: forget the previous mapping; remember the build's calibration/units."""
-    _STATE.update(map=None, calibration=calibration, units=units)
+    _STATE.set(_BuildState(calibration=calibration, units=units))
 
 
 def record(mapping: Any) -> None:
     """Remember ``mapping`` (a :class:`~shrinkfold.surface.mapper.SurfaceMap`)."""
-    _STATE["map"] = mapping
+    _STATE.set(replace(_STATE.get(), mapping=mapping))
 
 
 def current() -> Any:
     """The SurfaceMap of the current source, or None."""
-    return _STATE["map"]
+    return _STATE.get().mapping
 
 
 def calibration_spec() -> str | None:
     """The ``--calibration`` of the current build (None = the shipped default)."""
-    spec: str | None = _STATE["calibration"]
-    return spec
+    return _STATE.get().calibration
 
 
 def units() -> str:
     """The ``--units`` of the current build."""
-    u: str = _STATE["units"]
-    return u
+    return _STATE.get().units
