@@ -83,9 +83,9 @@ class CoarseSpace:
         self.n_nodes = len(used)
         # the hats per vertex, from the first element corner that holds it (all agree)
         corner_vertex = hexes.reshape(-1)
-        _, first = np.unique(corner_vertex, return_index=True)
+        vertex, first = np.unique(corner_vertex, return_index=True)
         e, a = np.divmod(first, 8)
-        rows = np.repeat(np.arange(n_vertices), 4)
+        rows = np.repeat(vertex, 4)  # a vertex no hex holds (none in build_mesh) gets no hat
         cols = self.element_nodes[e].reshape(-1)
         vals = self.corner_weights[e, a].reshape(-1)
         keep = vals > 0.0
