@@ -77,6 +77,11 @@ class OptimizeSettings:
         distance_steps: Gauss-Newton steps on the fold's distance to the target at most, after
             the caliper-phi loop (sim/sensitivity.py; 0 = none).
         distance_trust: the largest change of any patch's requested phi in one such step.
+        trial_tol: the solves' gradient tolerance for the trial folds. 1e-4 moves a fold's
+            distances by under 0.01 mm and its caliper phi by under 0.0003 against 1e-6 and
+            takes the gentle bowl's loop 123 -> 95 s; the fold the loop keeps, and the one the
+            sensitivities are taken at, are converged to ``tol`` (polished) first.
+        tol: the gradient tolerance of the kept fold (relative, as every solve's).
     """
 
     max_iterations: int = 6
@@ -87,6 +92,8 @@ class OptimizeSettings:
     hessian_every: int = HESSIAN_AUTO
     distance_steps: int = 4
     distance_trust: float = 0.02
+    trial_tol: float = 1e-4
+    tol: float = 1e-6
 
 
 @dataclass(frozen=True)
@@ -104,6 +111,8 @@ class FoldEval:
     solver: ShapeMatchingSolver | None = field(default=None, compare=False, repr=False)
     #: the requested phi of the tunable patches this fold was made with
     psi: Array | None = field(default=None, compare=False, repr=False)
+    #: the gradient tolerance it was solved to
+    tol: float = 1e-6
 
     def summary(self) -> dict[str, Any]:
         return {
@@ -230,8 +239,11 @@ def fold_part(
     target: tuple[Array, NDArray[np.int64]],
     settings: OptimizeSettings,
     warm: FoldEval | None,
+    tol: float | None = None,
 ) -> FoldEval:
-    """Solve the whole part at the folding temperature and measure it against the target."""
+    """Solve the whole part at the folding temperature and measure it against the target
+    (to ``tol``, default the settings' ``trial_tol``)."""
+    tol = settings.trial_tol if tol is None else tol
     from shrinkfold.sim.caliper import read_patch
 
     mesh = build_mesh(layout_from_codes(codes), settings.element_mm)
@@ -242,7 +254,7 @@ def fold_part(
     result = solver.solve(
         State(start),
         max_iterations=settings.solver_iterations,
-        tol=1e-6,
+        tol=tol,
         grad_reference=reference,
         hessian_every=settings.hessian_every,
     )
@@ -256,7 +268,15 @@ def fold_part(
     used, tris = mid_surface(mesh)
     distance = fold_distance(positions[used], tris, target[0], target[1])
     return FoldEval(
-        codes, mesh, positions, phi, distance, result.iterations, bool(result.converged), solver
+        codes,
+        mesh,
+        positions,
+        phi,
+        distance,
+        result.iterations,
+        bool(result.converged),
+        solver,
+        tol=tol,
     )
 
 
@@ -298,6 +318,13 @@ def optimize(
         )
         ev = replace(ev, psi=psi.copy())
         return ev, np.array([ev.phi[k] for k in keys]) - design
+
+    def polished(ev: FoldEval) -> FoldEval:
+        """``ev`` converged to the settings' tol (warm from itself: a few dozen steps)."""
+        if ev.tol <= settings.tol:
+            return ev
+        fine = fold_part(ev.codes, calibration, material, target, settings, ev, settings.tol)
+        return replace(fine, psi=ev.psi)
 
     psi = design.copy()
     current, residual = evaluate(psi, None)
@@ -375,8 +402,9 @@ def optimize(
     for it in range(1, settings.distance_steps + 1):
         if chosen.distance.max_mm <= tol:
             break
-        # from the fold closest by the max: the phase aims at the max (residuals d^2 / d_max)
-        base = chosen
+        # from the fold closest by the max: the phase aims at the max (residuals d^2 / d_max);
+        # the sensitivities hold at a converged fold
+        base = chosen = polished(chosen)
         assert base.psi is not None
         d, J = distance_jacobian(base, codes_at, base.psi, keys, target)
         scale = float(d.max())
@@ -407,6 +435,10 @@ def optimize(
         if not improved:
             reason = "no distance step lowers the max distance"
             break
+    # the figures reported side by side are both of converged folds
+    same = chosen is open_loop
+    chosen = polished(chosen)
+    open_loop = chosen if same else polished(open_loop)
     reached = chosen.distance.max_mm <= tol
     return OptimizeResult(
         codes=chosen.codes,

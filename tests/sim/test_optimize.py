@@ -78,17 +78,21 @@ def test_loop_lowers_the_distance_and_records_both(small_bowl) -> None:  # type:
     settings = OptimizeSettings(max_iterations=2, tolerance_mm=0.0)
     result = optimize(codes, calibration, target, settings, lambda _: None)
     assert not result.reached and result.stop_reason  # 0 mm cannot be reached: it says so
+    # the kept and the open-loop folds are converged to tol; the trials only to trial_tol,
+    # which moves a fold's distances by well under 0.01 mm
+    assert result.best.tol == result.open_loop.tol == settings.tol < settings.trial_tol
+    assert result.best.converged and result.open_loop.converged
     rms = [h["hausdorff_rms_mm"] for h in result.history if h["phase"] == "phi"]
-    assert rms[0] == pytest.approx(result.open_loop.distance.rms_mm, abs=1e-4)
+    assert rms[0] == pytest.approx(result.open_loop.distance.rms_mm, abs=0.01)
     assert all(b < a for a, b in itertools.pairwise(rms))  # accepted = better
     # the distance phase starts from the best fold by the max and accepts only a lower max
     later = [h["hausdorff_max_mm"] for h in result.history if h["phase"] == "distance"]
     assert all(b < a for a, b in itertools.pairwise(later))
     phase_one = [h["hausdorff_max_mm"] for h in result.history if h["phase"] == "phi"]
-    assert not later or later[0] < min([*phase_one, result.open_loop.distance.max_mm])
+    assert not later or later[0] < min(phase_one)
     # the result is the fold of all the loop made that is closest by the max distance
-    assert result.best.distance.max_mm <= result.open_loop.distance.max_mm
-    assert result.best.distance.max_mm <= min(h["hausdorff_max_mm"] for h in result.history) + 1e-4
+    assert result.best.distance.max_mm <= result.open_loop.distance.max_mm + 0.01
+    assert result.best.distance.max_mm <= min(h["hausdorff_max_mm"] for h in result.history) + 0.01
     record = result.to_json()
     assert set(record) >= {"open_loop", "optimized", "history", "reached_tolerance"}
     for side in ("open_loop", "optimized"):
