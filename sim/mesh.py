@@ -20,7 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from shrinkfold.errors import ShrinkfoldError
-from shrinkfold.layout import Layout, Polygon, cross_section
+from shrinkfold.layout import Layout, Polygon, cross_section, ring_area
 
 FILM: Final = 0
 RESIN_TOP: Final = 1
@@ -130,11 +130,38 @@ def _face_connected(film: NDArray[np.bool_]) -> NDArray[np.bool_]:
     return np.asarray(keep[labels], dtype=bool)
 
 
+def _cells_near(polygons: Sequence[Polygon], reach_mm: float, cell_mm: float) -> float:
+    """An upper bound on the cells of edge ``cell_mm`` within ``reach_mm`` of ``polygons``: the
+    area of each outer ring grown by the reach (A + P r + pi r^2, an upper bound for any simple
+    ring), over the cell area. Holes are ignored (an upper bound still)."""
+    total = 0.0
+    for polygon in polygons:
+        ring = polygon.outer
+        perimeter = float(np.linalg.norm(np.diff(ring, axis=0, append=ring[:1]), axis=1).sum())
+        area = abs(ring_area(ring))
+        total += area + perimeter * reach_mm + math.pi * reach_mm**2
+    return total / cell_mm**2
+
+
 def estimate_size(layout: Layout, element_mm: float, film_layers: int) -> tuple[int, int]:
-    """(vertices, elements) upper estimate before building, to refuse what cannot fit."""
+    """(vertices, elements) upper estimate before building, to refuse what cannot fit.
+
+    From the areas and perimeters of the film and the resin, so a part's resin-free film and
+    one-sided bars are not counted as resin on both sides (the box bound overcounted the
+    benchmark film 1.7x): every column whose cell touches a polygon lies within h sqrt 2 of it.
+    """
+    h = element_mm
     x0, y0, x1, y1 = layout.bounds()
-    cols = math.ceil((x1 - x0) / element_mm) * math.ceil((y1 - y0) / element_mm)
-    return (cols * (film_layers + 3), cols * (film_layers + 2))
+    box = math.ceil((x1 - x0) / h) * math.ceil((y1 - y0) / h)
+    reach = h * math.sqrt(2.0)
+    columns = min(box, math.ceil(_cells_near(layout.pieces, reach, h)))
+    resin = 0
+    for side in ("top", "bottom"):
+        polygons = [p for r in layout.resin[side] for p in r.polygons]
+        resin += min(columns, math.ceil(_cells_near(polygons, reach, h)))
+    # vertex columns: the cell corners, within one more cell of the film
+    corner_columns = min((box + 1) * 2, math.ceil(_cells_near(layout.pieces, 2 * reach, h)))
+    return (corner_columns * (film_layers + 3), columns * film_layers + resin)
 
 
 #: Sub-samples per cell edge for the ``area`` coverage rule.
