@@ -64,7 +64,8 @@ def main() -> int:
         type=int,
         default=-1,
         help="L-BFGS's H0: 0 = L^-1, k = a Newton-type inverse refreshed every k steps, "
-        "-1 (default) = refreshed when the steps since cost as much as the refresh",
+        "-1 (default) = refreshed when the steps since cost twice the refresh (in energy "
+        "evaluations)",
     )
     parser.add_argument(
         "--newton",

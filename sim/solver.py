@@ -65,8 +65,9 @@ FULL_REFRESH_ELEMENTS_PER_EVALUATION = 700.0
 #: than the steps it saves: on the benchmark film it is 1.3x faster at 50 mm (23k elements,
 #: 43 s against 55 s) and 2.4x slower at 100 mm (92k elements, 470 s against 195 s, 3.4 GB).
 HESSIAN_MAX_ELEMENTS = 40_000
-#: Coarse-cell edge of the two-level H0, mm (4 element columns at 0.5 mm; 1 mm and 4 mm cells
-#: took 1.3x as many steps on the 50 mm benchmark film).
+#: Coarse-cell edge of the two-level H0, mm (4 element columns at 0.5 mm). On the 50 mm
+#: benchmark film: 1 mm cells take the same 215 steps in 1.3x the time, 4 mm cells 241 steps
+#: in 1.1x the time.
 COARSE_CELL_MM = 2.0
 
 #: The 8x8 centring matrix N of Eq. 1.
@@ -365,7 +366,7 @@ class ShapeMatchingSolver:
 
     def two_level_inverse(self, positions: Array) -> Callable[[Array], Array]:
         """Apply the two-level H0^-1 = L^-1 + P H_c^-1 P^T at ``positions`` to (n, 3) arrays
-        (:mod:`shrinkfold.sim.coarse`; the coarse factor is reused, as in hessian_inverse)."""
+        (:mod:`shrinkfold.sim.coarse`; the coarse space is made once per solver)."""
         mesh = self.model.mesh
         if self._coarse is None:
             ratio = max(1, round(COARSE_CELL_MM / mesh.element_mm))
