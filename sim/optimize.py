@@ -73,14 +73,15 @@ class OptimizeSettings:
         solver_iterations: cap of each warm-started solve.
         min_step: smallest damping factor tried before giving up on a step.
         hessian_every: the solves' L-BFGS preconditioner (ShapeMatchingSolver.solve; default
-            the two-level Newton-type inverse, refreshed when the steps took as long as it).
+            the two-level Newton-type inverse, refreshed when the steps cost twice as much).
         distance_steps: Gauss-Newton steps on the fold's distance to the target at most, after
             the caliper-phi loop (sim/sensitivity.py; 0 = none).
         distance_trust: the largest change of any patch's requested phi in one such step.
         trial_tol: the solves' gradient tolerance for the trial folds. 1e-4 moves a fold's
             distances by under 0.01 mm and its caliper phi by under 0.0003 against 1e-6 and
-            takes the gentle bowl's loop 123 -> 95 s; the fold the loop keeps, and the one the
-            sensitivities are taken at, are converged to ``tol`` (polished) first.
+            takes the gentle bowl's loop 123 -> 80 s; the fold the loop keeps, the open-loop
+            fold it reports and the fold the sensitivities are taken at are converged to
+            ``tol`` (polished) first.
         tol: the gradient tolerance of the kept fold (relative, as every solve's).
     """
 
