@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import build123d as bd
+import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -100,9 +101,52 @@ def test_resin_volume_is_pattern_area_times_thickness(codes: Codes) -> None:
             continue
         V, F = merged_mesh(body)
         manifold = to_manifold(V, F)
-        assert manifold.volume() == pytest.approx(expected, rel=1e-6)
+        # manifold3d keeps vertices in float32: each moves by up to |x| 2^-24 per axis, so the
+        # volume by up to the surface area times that (a 1.2 mm^3 cross 30 mm out read 1.2e-6
+        # off, which a flat rel=1e-6 failed on)
+        shift = float(np.abs(V).max()) * 2.0**-24 * np.sqrt(3.0)
+        tolerance = manifold.surface_area() * shift
+        assert manifold.volume() == pytest.approx(expected, rel=1e-9, abs=tolerance)
     checks, _ = manifold_checks(bodies, layout)
     assert all(c.ok for c in checks), [c.detail for c in checks if not c.ok]
+
+
+def test_resin_volume_of_a_cross_far_from_the_origin() -> None:
+    # the case hypothesis found: float32 vertices 30 mm out move the volume by 1.2e-6 of it,
+    # inside the rounding bound; a cross 0.01 mm wider would be 1e-2 off and must fail
+    patches = [
+        Patch(r, c, (10.0 * c + 5, 10.0 * r + 5), "flat")
+        for r in range(2)
+        for c in range(3)
+        if (r, c) != (1, 2)
+    ]
+    cross = Pattern("cross", "bottom", 0.705)
+    patches.append(Patch(1, 2, (25.0, 15.0), "dual_axis", 0.0, 0.0898, "up", pattern=cross))
+    layout = layout_from_codes(Codes(10.0, tuple(patches)))
+    body = build_sheet(layout).resin_bottom
+    assert body is not None
+    V, F = merged_mesh(body)
+    manifold = to_manifold(V, F)
+    tolerance = manifold.surface_area() * float(np.abs(V).max()) * 2.0**-24 * np.sqrt(3.0)
+    exact = patch_pattern(patches[-1], 10.0).area() * 0.1
+    wider = (
+        patch_pattern(
+            Patch(
+                1,
+                2,
+                (25.0, 15.0),
+                "dual_axis",
+                0.0,
+                0.0898,
+                "up",
+                pattern=Pattern("cross", "bottom", 0.715),
+            ),
+            10.0,
+        ).area()
+        * 0.1
+    )
+    assert abs(manifold.volume() - exact) <= tolerance
+    assert abs(manifold.volume() - wider) > 100 * tolerance
 
 
 def test_step_has_three_named_bodies(tmp_path: Path) -> None:
