@@ -82,6 +82,14 @@ def code_grids(draw: st.DrawFn) -> Codes:
     return assign_patterns(Codes(10.0, tuple(patches)), CAL)
 
 
+def float32_volume_tolerance(manifold: object, V: np.ndarray) -> float:
+    """How far manifold3d's volume may read off: it keeps vertices in float32, each moving by
+    up to |x| 2^-24 per axis, so the volume by up to the surface area times that (a 1.2 mm^3
+    cross 30 mm out read 1.2e-6 off, which a flat rel=1e-6 failed on)."""
+    shift = float(np.abs(V).max()) * 2.0**-24 * np.sqrt(3.0)
+    return float(manifold.surface_area()) * shift  # type: ignore[attr-defined]
+
+
 @settings(max_examples=15)
 @given(code_grids())
 def test_resin_volume_is_pattern_area_times_thickness(codes: Codes) -> None:
@@ -101,11 +109,7 @@ def test_resin_volume_is_pattern_area_times_thickness(codes: Codes) -> None:
             continue
         V, F = merged_mesh(body)
         manifold = to_manifold(V, F)
-        # manifold3d keeps vertices in float32: each moves by up to |x| 2^-24 per axis, so the
-        # volume by up to the surface area times that (a 1.2 mm^3 cross 30 mm out read 1.2e-6
-        # off, which a flat rel=1e-6 failed on)
-        shift = float(np.abs(V).max()) * 2.0**-24 * np.sqrt(3.0)
-        tolerance = manifold.surface_area() * shift
+        tolerance = float32_volume_tolerance(manifold, V)
         assert manifold.volume() == pytest.approx(expected, rel=1e-9, abs=tolerance)
     checks, _ = manifold_checks(bodies, layout)
     assert all(c.ok for c in checks), [c.detail for c in checks if not c.ok]
@@ -127,7 +131,7 @@ def test_resin_volume_of_a_cross_far_from_the_origin() -> None:
     assert body is not None
     V, F = merged_mesh(body)
     manifold = to_manifold(V, F)
-    tolerance = manifold.surface_area() * float(np.abs(V).max()) * 2.0**-24 * np.sqrt(3.0)
+    tolerance = float32_volume_tolerance(manifold, V)
     exact = patch_pattern(patches[-1], 10.0).area() * 0.1
     wider = (
         patch_pattern(
