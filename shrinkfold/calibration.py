@@ -401,6 +401,10 @@ def parse_calibration(text: str, source: str) -> Calibration:
         for v in sim.values()
     ):
         raise ShrinkfoldError(f"{source}: [sim]: every parameter must be a finite number")
+    if not 0 <= sim.get("poisson", 0.0) < 0.5:
+        raise ShrinkfoldError(
+            f"{source}: [sim]: poisson = {sim['poisson']}: Poisson's ratio must be in [0, 0.5)"
+        )
     return Calibration(
         name=str(doc.get("name", Path(source).stem)),
         source=str(doc.get("source", source)),

@@ -128,6 +128,13 @@ def make_parser() -> argparse.ArgumentParser:
     )
     cal.add_argument("--element-mm", type=float, default=0.5, metavar="MM")
     cal.add_argument(
+        "--poisson",
+        type=float,
+        metavar="NU",
+        help="Poisson's ratio of film and resin, fixed during the fit (default: the shipped "
+        "calibration's)",
+    )
+    cal.add_argument(
         "--max-evals", type=int, default=60, help="fit evaluations (0: keep the [sim] as is)"
     )
     cal.set_defaults(run=_cmd_calibrate)
@@ -235,6 +242,8 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
 
     if not args.element_mm > 0 or args.max_evals < 0:
         raise ShrinkfoldError("--element-mm must be > 0 and --max-evals >= 0 (0: no fit)")
+    if args.poisson is not None and not 0 <= args.poisson < 0.5:
+        raise ShrinkfoldError(f"--poisson {args.poisson}: Poisson's ratio must be in [0, 0.5)")
     from shrinkfold.sim.calibrate import calibrate, results_table
 
     _, results = calibrate(
@@ -244,6 +253,7 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
         args.max_evals,
         _progress(args.quiet),
         synthesize=args.synthesize,
+        poisson=args.poisson,
     )
     print(results_table(results))
     return 0

@@ -6,6 +6,7 @@ import csv
 import io
 import tomllib
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 
 from shrinkfold.sim.fit import (
@@ -143,6 +144,8 @@ def toml_text(
         "# The fold simulator's material (shrinkfold.sim), fitted on the one-axis rows above only",
         "# (shrinkfold calibrate, Nelder-Mead on R, resin stiffness and side difference); the",
         "# dual-axis rows are the held-out check. See docs/simulation.md for the table.",
+        "# poisson (Poisson's ratio of film and resin, the in-plane area term of sim/model.py) is",
+        "# a material constant, set by --poisson and not fitted.",
         "[sim]",
     ]
     tail += [f"{k} = {toml_value(float(v))}" for k, v in sim.items()]
@@ -156,11 +159,13 @@ def calibrate(
     max_evaluations: int,
     progress: Callable[[str], None],
     synthesize: bool = False,
+    poisson: float | None = None,
 ) -> tuple[Calibration, list[CouponResult]]:
     """Fit the simulator on the one-axis rows, predict the dual-axis rows, write ``out``.
 
     ``max_evaluations`` 0 keeps the base calibration's ``[sim]`` parameters (no fit).
     ``synthesize`` adds the pattern-family lookup (sim/synthesize.py) simulated with them.
+    ``poisson`` replaces the base's Poisson's ratio; it is a material constant, not fitted.
     """
     base = load_calibration()
     rows = rows_from_csv(measurements) if measurements is not None else None
@@ -173,18 +178,20 @@ def calibrate(
     simulator = CouponSimulator(
         draft.measured_patch_mm, draft.film_thickness_mm, draft.resin_thickness_mm, element_mm
     )
+    start = material_from_calibration(draft)
+    if poisson is not None:
+        start = replace(start, poisson=poisson)
     if max_evaluations > 0:
-        material, results = fit_material(
-            draft, material_from_calibration(draft), simulator, max_evaluations, progress
-        )
+        material, results = fit_material(draft, start, simulator, max_evaluations, progress)
     else:
-        material = material_from_calibration(draft)
+        material = start
         results = predict_rows(draft, material, simulator)
     sim = {
         "shrink_ratio": material.shrink_ratio,
         "resin_stiffness": material.resin_stiffness,
         "side_difference": material.side_difference,
         "resin_shrink": material.resin_shrink,
+        "poisson": material.poisson,
         "element_mm": element_mm,
     }
     text = toml_text(base, rows, sim, name, source)

@@ -28,6 +28,7 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 from shrinkfold.sim.hessian import twist_factors
+from shrinkfold.sim.model import AreaTerm
 
 Array = NDArray[np.float64]
 
@@ -157,11 +158,15 @@ class CoarseSpace:
 
     def _cell_blocks(
         self, padded: NDArray[np.int64], positions: Array, centres: Array, weights: Array,
-        targets: Array,
+        targets: Array, area: AreaTerm | None = None,
     ) -> Array:  # fmt: skip
         """(b, 24, 24) sum over each cell's elements of P_e^T H_e P_e, for the cells' padded
         element lists ``padded`` (b, per_cell). P_e's translation columns are phi (x) I_3, so
-        the product is formed by blocks (tt, tr, rr) rather than from a (24, 24) P_e."""
+        the product is formed by blocks (tt, tr, rr) rather than from a (24, 24) P_e.
+
+        H_e's constant part is (w N + w_a Q Q^T) (x) I_3 (the area term's quadratic part, as
+        in L): both act on the corner index only, so they are one stack of corner rows,
+        D_e = [sqrt(w) N; sqrt(w_a) Q^T] with D_e^T D_e = w N + w_a Q Q^T."""
         m = len(self.hexes)
         b, per_cell = padded.shape
         real = padded < m
@@ -178,15 +183,25 @@ class CoarseSpace:
         Cr = np.matmul(S.reshape(k, 24, 12).transpose(0, 2, 1), B).reshape(k, 4, 3, 3)
         C4 = np.concatenate([Ct, Cr], axis=2).reshape(b, per_cell, 24, 3)
         C = C4.transpose(0, 2, 1, 3).reshape(b, 24, 3 * per_cell)
-        # N (x) I_3 part: the centred, weighted columns, stacked per cell
+        # the constant part: D_e applied to the columns, stacked per cell
         phi_c = (phi - phi.mean(axis=1, keepdims=True)) * root_w[:, None, None]
-        S -= S.mean(axis=1, keepdims=True)
-        S *= root_w[:, None, None, None, None]
-        phi_cell = phi_c.reshape(b, per_cell * 8, 4)
+        S_c = (S - S.mean(axis=1, keepdims=True)) * root_w[:, None, None, None, None]
+        if area is not None:
+            Q = area.inplane[elements]
+            root_a = np.sqrt(np.where(real.reshape(-1), area.weights[elements], 0.0))
+            phi_c = np.concatenate(
+                [phi_c, np.einsum("mak,mal->mkl", Q, phi) * root_a[:, None, None]], axis=1
+            )
+            S_c = np.concatenate(
+                [S_c, np.einsum("mak,maiLj->mkiLj", Q, S) * root_a[:, None, None, None, None]],
+                axis=1,
+            )
+        r = phi_c.shape[1]  # rows of D_e
+        phi_cell = phi_c.reshape(b, per_cell * r, 4)
         tt = np.matmul(phi_cell.transpose(0, 2, 1), phi_cell)  # (b, k, l)
-        tr = np.matmul(phi_cell.transpose(0, 2, 1), S.reshape(b, per_cell * 8, 36))
+        tr = np.matmul(phi_cell.transpose(0, 2, 1), S_c.reshape(b, per_cell * r, 36))
         tr = tr.reshape(b, 4, 3, 4, 3)  # (k, d, l, j)
-        rows = S.reshape(b, per_cell * 24, 12)
+        rows = S_c.reshape(b, per_cell * r * 3, 12)
         rr = np.matmul(rows.transpose(0, 2, 1), rows).reshape(b, 4, 3, 4, 3)
         blocks = np.zeros((b, 4, 6, 4, 6))
         for d in range(3):
@@ -205,19 +220,21 @@ class CoarseSpace:
         targets: Array,
         pins: NDArray[np.int64],
         pin_weight: float,
+        area: AreaTerm | None = None,
     ) -> sp.csc_matrix:
         """H_c (6 nc, 6 nc): P^T (half the projected Hessian, pins included) P at ``positions``.
 
         Args:
             positions: (n, 3) mm. weights: (m,). targets: (m, 8, 3) centred target shapes, mm.
             pins: pinned vertices; pin_weight: their spring (on the translations, as in L).
+            area: the model's area term, whose quadratic part (as in L) is included.
         """
         centres = self.centres(positions)
         sums = np.empty((self.n_cells, 24, 24))
         step = max(1, COARSE_BLOCK // self.cell_elements.shape[1])
         for lo in range(0, self.n_cells, step):
             sums[lo : lo + step] = self._cell_blocks(
-                self.cell_elements[lo : lo + step], positions, centres, weights, targets
+                self.cell_elements[lo : lo + step], positions, centres, weights, targets, area
             )
         data = np.bincount(self._slot, weights=sums.reshape(-1), minlength=len(self._indices))
         H = sp.csc_matrix((data, self._indices, self._indptr), shape=(self.size, self.size))

@@ -93,7 +93,14 @@ class CouponSimulator:
         start = self._warm.get(key) if key is not None else None
         if start is None or start.shape != mesh.vertices.shape:
             start = mesh.vertices
-        result = solver.solve(State(start), max_iterations=self.max_iterations, tol=self.tol)
+        # the tolerance is relative to the flat sheet's gradient, as for a cold solve: relative
+        # to a warm start's (small) one it would tighten with every evaluation of a fit
+        result = solver.solve(
+            State(start),
+            max_iterations=self.max_iterations,
+            tol=self.tol,
+            grad_reference=solver.gradient_norm(mesh.vertices),
+        )
         if key is not None:
             self._warm[key] = result.state.positions
         reading = read_patch(mesh, result.state.positions, center, self.L, 0.0, dual)

@@ -30,6 +30,8 @@ class Material:
         resin_stiffness: resin/film stiffness ratio (shape-matching weight per volume).
         resin_shrink: the resin's own length ratio (1 = it keeps its length).
         thicken: the film keeps its volume as it shrinks (thickness x 1/R^2).
+        poisson: Poisson's ratio of film and resin (0 = the paper's shape matching, which has
+            no coupling between in-plane stretches; see :class:`AreaTerm`).
     """
 
     shrink_ratio: float = 0.9
@@ -37,6 +39,7 @@ class Material:
     resin_stiffness: float = 1.0
     resin_shrink: float = 1.0
     thicken: bool = True
+    poisson: float = 0.0
 
     def at(self, progress: float) -> Material:
         """The material part-way through heating: every ratio moved ``progress`` of the way."""
@@ -49,6 +52,32 @@ class Material:
 
 
 @dataclass(frozen=True)
+class AreaTerm:
+    """The in-plane area term that gives the shape matching a Poisson's ratio.
+
+    Shape matching |N V - T R^T|^2 is, for small strains, mu |eps|^2 with no lambda: stretching
+    an element in x costs nothing in y, so Poisson's ratio is 0 and a wide bilayer bar curls
+    exactly like a narrow one. The plane-stress energy of a Poisson's ratio nu adds
+    (lambda* / 2) (tr eps_2D)^2, lambda* = 2 nu / (1 - nu) mu. Per element this is the
+    projective term w_a |F - P(F)|^2 on the in-plane deformation gradient F = V^T Q (3 x 2,
+    the least-squares affine fit of the corners, ``inplane`` = Q), P(F) the nearest 3 x 2
+    matrix whose area ratio sigma_1 sigma_2 is the target's. It is in-plane on purpose: a
+    volume term would be relaxed by the (soft, in shape matching) through-thickness stretch.
+
+    Attributes:
+        inplane: (m, 8, 2) Q, per element, 1/mm.
+        weights: (m,) w_a = lambda*/mu x w x g_x (g_x = sum of the rest corners' x^2: the
+            membrane stiffness of the shape matching is w g_x), mm^2 x the weight's unit.
+        targets: (m,) the target area ratio (the film's in-plane ratio squared, or the
+            resin's).
+    """
+
+    inplane: NDArray[np.float64]
+    weights: NDArray[np.float64]
+    targets: NDArray[np.float64]
+
+
+@dataclass(frozen=True)
 class Model:
     """Targets and weights over a mesh.
 
@@ -57,12 +86,14 @@ class Model:
         targets: (m, 8, 3) float64 centred target shapes of the elements, mm.
         weights: (m,) float64 shape-matching weights.
         material: what produced them.
+        area: the in-plane area term (None when Poisson's ratio is 0).
     """
 
     mesh: HexMesh
     targets: NDArray[np.float64]
     weights: NDArray[np.float64]
     material: Material
+    area: AreaTerm | None = None
 
 
 def element_rest(mesh: HexMesh) -> NDArray[np.float64]:
@@ -92,4 +123,24 @@ def build_model(mesh: HexMesh, material: Material) -> Model:
     volume = np.prod(local.max(axis=1) - local.min(axis=1), axis=1)
     # a resin element covering part of its column resists in proportion (HexMesh.fill)
     weights = volume * np.where(film, 1.0, material.resin_stiffness * mesh.fills)
-    return Model(mesh=mesh, targets=target, weights=weights, material=material)
+    area = None
+    if material.poisson > 0:
+        area = area_term(local, weights, ratio.mean(axis=1), material.poisson)
+    return Model(mesh=mesh, targets=target, weights=weights, material=material, area=area)
+
+
+def area_term(
+    local: NDArray[np.float64],
+    weights: NDArray[np.float64],
+    ratio: NDArray[np.float64],
+    poisson: float,
+) -> AreaTerm:
+    """The :class:`AreaTerm` of elements with centred rest corners ``local`` (m, 8, 3) mm,
+    shape-matching ``weights`` (m,) and in-plane target ratios ``ratio`` (m,)."""
+    if not 0 <= poisson < 0.5:
+        raise ValueError(f"Poisson's ratio {poisson} is outside [0, 0.5)")
+    gram = np.einsum("mai,maj->mij", local, local)
+    inplane = np.einsum("mai,mij->maj", local, np.linalg.inv(gram)[:, :, :2])
+    membrane = 0.5 * (gram[:, 0, 0] + gram[:, 1, 1])
+    lam_over_mu = 2 * poisson / (1 - poisson)
+    return AreaTerm(inplane, lam_over_mu * weights * membrane, ratio**2)

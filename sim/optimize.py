@@ -249,8 +249,7 @@ def fold_part(
 
     mesh = build_mesh(layout_from_codes(codes), settings.element_mm)
     solver = ShapeMatchingSolver(build_model(mesh, material))
-    rotations, _ = solver.local(mesh.vertices)
-    reference = solver.gradient_norm(mesh.vertices, rotations)
+    reference = solver.gradient_norm(mesh.vertices)
     start = mesh.vertices if warm is None else transfer_positions(warm.mesh, warm.positions, mesh)
     result = solver.solve(
         State(start),

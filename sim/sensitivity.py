@@ -1,11 +1,12 @@
 """Sensitivities of the fold to each patch's pattern, through the prefactored solver.
 
-At a converged fold x* the gradient G(x, w) = sum_e w_e S_e^T (N x_e - T_e R_e^T) vanishes (G is
-half of dE/dx; the rotations' own derivative drops out because each R_e is optimal). A pattern
+At a converged fold x* the gradient G(x, w) = sum_e w_e S_e^T r_e vanishes, r_e = N x_e - T_e R_e^T
+plus the area term's part (G is half of dE/dx; the rotations' and the area projections' own
+derivatives drop out because each is optimal; the area weight is proportional to w_e). A pattern
 parameter psi_p moves the weights w_e of the resin elements its patch covers (their covered share,
 ``HexMesh.fill``), so by the implicit function theorem
 
-    dx*/dpsi_p = -H^-1 dG/dpsi_p,   dG/dpsi_p = sum_e (dw_e/dpsi_p) S_e^T (N x_e - T_e R_e^T),
+    dx*/dpsi_p = -H^-1 dG/dpsi_p,   dG/dpsi_p = sum_e (dw_e/dpsi_p) S_e^T r_e,
 
 one solve with the projected Hessian per patch (:mod:`shrinkfold.sim.hessian`, factorised once
 at x*), no extra fold. dw_e/dpsi_p is geometry only: the patch's pattern at psi_p + delta
@@ -130,9 +131,7 @@ def fold_sensitivities(
         inverse = solver.hessian_inverse(positions, project=False)
     except CholmodNotPositiveDefiniteError:
         inverse = solver.hessian_inverse(positions)
-    R, _ = solver.local(positions)
-    x = solver.centred_corners(positions, slice(None))
-    residual = x - np.matmul(solver.model.targets, R.transpose(0, 2, 1))  # (m, 8, 3)
+    residual = solver.residual_corners(positions)  # (m, 8, 3)
     out = np.zeros((len(dweights), *positions.shape))
     for p, (elements, dw) in enumerate(dweights):
         if not len(elements) or not np.any(dw):

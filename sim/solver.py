@@ -132,6 +132,48 @@ def polar_rotations(M: Array) -> Array:
     return R
 
 
+#: Newton iterations of the area projection at most; its step tolerance (in lambda).
+AREA_ITERATIONS = 20
+AREA_STEP_TOL = 1e-13
+
+
+def area_projection(F: Array, target: Array) -> tuple[Array, Array]:
+    """The nearest 3 x 2 matrices of area ratio ``target`` to F, and the squared distances.
+
+    F (k, 3, 2) = U diag(s1, s2) V^T is moved to U diag(s1', s2') V^T with s1' s2' = target,
+    the nearest such point: s1' = (s1 + l s2) / (1 - l^2), s2' = (s2 + l s1) / (1 - l^2) for
+    the Lagrange multiplier l, the root of p (1 + l^2) + q l = target (1 - l^2)^2 with
+    p = s1 s2, q = s1^2 + s2^2. Then P = F M with M = a I + b F^T F (a 2 x 2 function of
+    F^T F), a = (1 + l q / p) / (1 - l^2), b = -l / (p (1 - l^2)): no SVD, and no division by
+    s1 - s2 (isotropically shrunk elements have s1 = s2).
+
+    Returns:
+        P (k, 3, 2) and |F - P|^2 (k,).
+    """
+    C = np.einsum("mik,mil->mkl", F, F)
+    q = C[:, 0, 0] + C[:, 1, 1]
+    p = np.sqrt(np.maximum(C[:, 0, 0] * C[:, 1, 1] - C[:, 0, 1] ** 2, 0.0))
+    p = np.maximum(p, 1e-12 * q + 1e-300)
+    lam = np.zeros_like(q)
+    for _ in range(AREA_ITERATIONS):
+        one = 1.0 - lam * lam
+        f = p * (1.0 + lam * lam) + lam * q - target * one * one
+        df = 2.0 * p * lam + q + 4.0 * target * lam * one
+        step = f / df
+        lam = np.clip(lam - step, -0.95, 0.95)
+        if np.abs(step).max() < AREA_STEP_TOL:
+            break
+    one = 1.0 - lam * lam
+    a = (1.0 + lam * q / p) / one
+    b = -lam / (p * one)
+    M = b[:, None, None] * C
+    M[:, 0, 0] += a
+    M[:, 1, 1] += a
+    P = np.matmul(F, M)
+    D = F - P
+    return P, np.einsum("mik,mik->m", D, D)
+
+
 @dataclass
 class State:
     """What changes during a solve: vertex positions (n, 3) mm and element rotations (m, 3, 3)."""
@@ -238,7 +280,12 @@ class ShapeMatchingSolver:
         w = model.weights
         rows = np.repeat(hexes, 8, axis=1).reshape(-1)
         cols = np.tile(hexes, (1, 8)).reshape(-1)
-        vals = (w[:, None, None] * N8[None, :, :]).reshape(-1)
+        blocks = w[:, None, None] * N8[None, :, :]
+        area = model.area
+        if area is not None:  # the area term's quadratic part, w_a Q Q^T
+            Q = area.inplane
+            blocks = blocks + area.weights[:, None, None] * np.einsum("mak,mbk->mab", Q, Q)
+        vals = blocks.reshape(-1)
         L = sp.coo_matrix((vals, (rows, cols)), shape=(n, n)).tocsc()
         self.pins = piece_pins(L, mesh.vertices)
         self.pin_weight = float(pin_weight * L.diagonal().mean())
@@ -266,7 +313,7 @@ class ShapeMatchingSolver:
         w T R^T (m, 8, 3) whose scatter is the global step's right-hand side, in blocks of
         LOCAL_BLOCK elements. (np.take and einsum: 7x and 6x faster here than fancy indexing
         and mean over the corner axis.)"""
-        targets, weights = self.model.targets, self.weights
+        targets, weights, area = self.model.targets, self.weights, self.model.area
         m = len(self.hexes)
         R = np.empty((m, 3, 3))
         weighted = np.empty((m, 8, 3))
@@ -282,7 +329,33 @@ class ShapeMatchingSolver:
             energy += float(np.einsum("m,mai,mai->", w, x, x))
             R[block] = R_b
             np.multiply(rotated, w[:, None, None], out=weighted[block])
+            if area is not None:
+                energy += self._add_area(block, x + rotated, weighted)
         return R, energy, weighted
+
+    def _add_area(self, block: slice, x: Array, weighted: Array) -> float:
+        """The area term of the elements ``block`` at their centred corners ``x`` (k, 8, 3):
+        w_a Q P^T added to ``weighted``, its energy returned."""
+        area = self.model.area
+        assert area is not None
+        Q = area.inplane[block]
+        P, distance = area_projection(np.einsum("mai,mak->mik", x, Q), area.targets[block])
+        w_a = area.weights[block]
+        weighted[block] += np.einsum("mak,mik->mai", Q, P * w_a[:, None, None])
+        return float(np.dot(w_a, distance))
+
+    def residual_corners(self, positions: Array) -> Array:
+        """(m, 8, 3) half of each element's energy gradient per unit of its weight w (the area
+        weight is proportional to w): the corners minus their projection."""
+        _, _, weighted = self._evaluate(positions)
+        x = self.centred_corners(positions, slice(None))
+        area = self.model.area
+        if area is not None:
+            Q = area.inplane
+            share = area.weights / np.where(self.weights > 0, self.weights, 1.0)
+            x = x + np.einsum("mak,mbk,mbi->mai", Q, Q, x) * share[:, None, None]
+        w = np.where(self.weights > 0, self.weights, 1.0)
+        return np.asarray(x - weighted / w[:, None, None])
 
     def centred_corners(self, positions: Array, elements: slice | NDArray[np.int64]) -> Array:
         """(k, 8, 3) corner positions of ``elements`` about each element's centre, mm."""
@@ -312,17 +385,18 @@ class ShapeMatchingSolver:
         R, energy, _ = self._evaluate(positions)
         return R, energy
 
-    def rhs(self, rotations: Array) -> Array:
-        """The right-hand side (n, 3) for fixed ``rotations`` (m, 3, 3)."""
-        rotated = np.matmul(self.model.targets, rotations.transpose(0, 2, 1))
-        return self._scatter(self.weights[:, None, None] * rotated)
+    def rhs(self, positions: Array) -> Array:
+        """The right-hand side b (n, 3) for the projections (rotations, areas) at
+        ``positions``: the gradient of E is 2 (L x - b)."""
+        return self._scatter(self._evaluate(positions)[2])
 
-    def global_step(self, rotations: Array) -> Array:
-        """Positions (n, 3) minimising E for fixed rotations."""
-        return self.factor(self.rhs(rotations))
+    def global_step(self, positions: Array) -> Array:
+        """Positions (n, 3) minimising E for the projections fixed at ``positions``."""
+        return self.factor(self.rhs(positions))
 
-    def gradient_norm(self, positions: Array, rotations: Array) -> float:
-        return float(np.linalg.norm(self._L_products @ positions - self.rhs(rotations)))
+    def gradient_norm(self, positions: Array) -> float:
+        """|L x - b(x)|, half the gradient's norm."""
+        return float(np.linalg.norm(self._L_products @ positions - self.rhs(positions)))
 
     def energy(self, positions: Array) -> tuple[Array, float]:
         """:meth:`local` plus the pins' term: the E whose gradient is 2 (L x - b(R(x)))."""
@@ -372,7 +446,7 @@ class ShapeMatchingSolver:
             ratio = max(1, round(COARSE_CELL_MM / mesh.element_mm))
             self._coarse = CoarseSpace(self.hexes, mesh.column, mesh.n_vertices, ratio)
         Hc = self._coarse.assemble(
-            positions, self.weights, self.model.targets, self.pins, self.pin_weight
+            positions, self.weights, self.model.targets, self.pins, self.pin_weight, self.model.area
         )
         # the rigid rotations about the pins are (nearly) free: a 1e-9 relative shift. A fresh
         # factor each time: it is small, and CHOLMOD's in-place refactorisation of this
@@ -440,10 +514,10 @@ class ShapeMatchingSolver:
         x = state.positions.astype(np.float64).copy()
         shape = x.shape
         t = time.perf_counter()
-        R, E = self.local(x)
+        R, E, weighted = self._evaluate(x)
         times["local"] += time.perf_counter() - t
         t = time.perf_counter()
-        g = self.factor(self.rhs(R))
+        g = self.factor(self._scatter(weighted))
         times["global"] += time.perf_counter() - t
         grad0 = float(np.linalg.norm(self._L_products @ (x - g)))
         reference = grad_reference if grad_reference is not None else grad0
@@ -473,20 +547,20 @@ class ShapeMatchingSolver:
             f_prev, g_prev = f, g_flat
             times["accel"] += time.perf_counter() - t
             t = time.perf_counter()
-            R_c, E_c = self.local(candidate)
+            R_c, E_c, weighted_c = self._evaluate(candidate)
             times["local"] += time.perf_counter() - t
             if E_c <= E or candidate is g:
-                x, R, E = candidate, R_c, E_c
+                x, R, E, weighted = candidate, R_c, E_c, weighted_c
             else:  # the accelerated point raised the energy: take the plain step, reset
                 t = time.perf_counter()
                 x = g
-                R, E = self.local(x)
+                R, E, weighted = self._evaluate(x)
                 times["local"] += time.perf_counter() - t
                 dF.clear()
                 dG.clear()
                 f_prev = g_prev = None
             t = time.perf_counter()
-            g = self.factor(self.rhs(R))
+            g = self.factor(self._scatter(weighted))
             times["global"] += time.perf_counter() - t
             grad = float(np.linalg.norm(self._L_products @ (x - g)))
             energies.append(E)

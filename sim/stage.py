@@ -99,15 +99,11 @@ def material_from_calibration(calibration: Calibration, codes: Codes | None = No
         side_difference=sim.get("side_difference", 0.0),
         resin_stiffness=sim.get("resin_stiffness", 1.0),
         resin_shrink=sim.get("resin_shrink", 1.0),
+        poisson=sim.get("poisson", 0.0),
     )
     if codes is not None and codes.film.shrink_ratio is not None:
         # codes.json's film.shrink_ratio overrides the calibration's (CONTRACT), for experiments
-        material = Material(
-            shrink_ratio=codes.film.shrink_ratio,
-            side_difference=material.side_difference,
-            resin_stiffness=material.resin_stiffness,
-            resin_shrink=material.resin_shrink,
-        )
+        material = replace(material, shrink_ratio=codes.film.shrink_ratio)
     return material
 
 
@@ -231,8 +227,7 @@ def simulate_layout(
         last = step == settings.ramp_steps
         # tolerances are relative to the gradient of the flat sheet under this step's targets,
         # as for a cold solve: the warm start must not make the criterion stricter
-        rotations, _ = solver.local(mesh.vertices)
-        reference = solver.gradient_norm(mesh.vertices, rotations)
+        reference = solver.gradient_norm(mesh.vertices)
         result = solver.solve(
             State(positions),
             max_iterations=settings.max_iterations,

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -15,9 +17,11 @@ from shrinkfold.layout import layout_from_codes
 from tests.sim.test_sim import MATERIAL, coupon
 
 
-def part_folded(size: float = 6.0, width: float = 1.0) -> tuple[ShapeMatchingSolver, np.ndarray]:
+def part_folded(
+    size: float = 6.0, width: float = 1.0, poisson: float = 0.0
+) -> tuple[ShapeMatchingSolver, np.ndarray]:
     mesh = build_mesh(layout_from_codes(coupon(width, size=size)), 0.5)
-    solver = ShapeMatchingSolver(build_model(mesh, MATERIAL))
+    solver = ShapeMatchingSolver(build_model(mesh, replace(MATERIAL, poisson=poisson)))
     return solver, solver.solve(State(mesh.vertices), max_iterations=15).state.positions
 
 
@@ -48,13 +52,22 @@ def test_restriction_is_the_transpose_of_the_prolongation() -> None:
 
 
 @settings(max_examples=6, deadline=None)
-@given(ratio=st.integers(1, 5), noise_seed=st.integers(0, 1000))
-def test_coarse_hessian_is_the_galerkin_product(ratio: int, noise_seed: int) -> None:
-    # any ratio (cells cut by the film's edge when it does not divide the 10 columns a side)
-    solver, x = part_folded(size=5.0, width=1.0)
+@given(
+    ratio=st.integers(1, 5),
+    noise_seed=st.integers(0, 1000),
+    poisson=st.sampled_from([0.0, 0.35]),
+)
+def test_coarse_hessian_is_the_galerkin_product(
+    ratio: int, noise_seed: int, poisson: float
+) -> None:
+    # any ratio (cells cut by the film's edge when it does not divide the 10 columns a side);
+    # with the area term its quadratic part (in L, so in H's constant part) is in H_c too
+    solver, x = part_folded(size=5.0, width=1.0, poisson=poisson)
     x = x + 0.01 * np.random.default_rng(noise_seed).normal(size=x.shape)
     space = space_of(solver, ratio)
-    Hc = space.assemble(x, solver.weights, solver.model.targets, solver.pins, solver.pin_weight)
+    Hc = space.assemble(
+        x, solver.weights, solver.model.targets, solver.pins, solver.pin_weight, solver.model.area
+    )
     corners = x[solver.hexes] - x[solver.hexes].mean(axis=1, keepdims=True)
     H = HessianAssembler(solver.L, solver.hexes).assemble(
         solver.weights, corners, solver.model.targets

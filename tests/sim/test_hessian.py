@@ -31,8 +31,7 @@ def centred_corners(solver: ShapeMatchingSolver, positions: np.ndarray) -> np.nd
 
 def gradient(solver: ShapeMatchingSolver, positions: np.ndarray) -> np.ndarray:
     """G = L x - b(R(x)): half the gradient of E."""
-    rotations, _ = solver.local(positions)
-    return np.asarray(solver.L @ positions - solver.rhs(rotations))
+    return np.asarray(solver.L @ positions - solver.rhs(positions))
 
 
 def test_unprojected_hessian_is_the_derivative_of_the_gradient() -> None:

@@ -114,9 +114,7 @@ def test_lbfgs_and_anderson_reach_the_same_fold() -> None:
     # the reported gradient is the true one at the returned state
     state = lbfgs.state
     assert state.rotations is not None
-    assert solver.gradient_norm(state.positions, state.rotations) == pytest.approx(
-        lbfgs.grad_norm[-1], rel=1e-6
-    )
+    assert solver.gradient_norm(state.positions) == pytest.approx(lbfgs.grad_norm[-1], rel=1e-6)
     assert lbfgs.energy[-1] == pytest.approx(anderson.energy[-1], rel=1e-6)
     assert np.abs(lbfgs.state.positions - anderson.state.positions).max() < 1e-3
     assert set(lbfgs.timings) == {"local", "global", "accel", "hessian", "factor"}
