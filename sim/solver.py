@@ -150,28 +150,33 @@ def area_projection(F: Array, target: Array) -> tuple[Array, Array]:
     Returns:
         P (k, 3, 2) and |F - P|^2 (k,).
     """
-    C = np.einsum("mik,mil->mkl", F, F)
-    q = C[:, 0, 0] + C[:, 1, 1]
-    p = np.sqrt(np.maximum(C[:, 0, 0] * C[:, 1, 1] - C[:, 0, 1] ** 2, 0.0))
+    f0, f1 = F[:, :, 0].T, F[:, :, 1].T  # (3, k) each: the columns, as rows for speed
+    c00 = np.einsum("ik,ik->k", f0, f0)
+    c01 = np.einsum("ik,ik->k", f0, f1)
+    c11 = np.einsum("ik,ik->k", f1, f1)
+    q = c00 + c11
+    p = np.sqrt(np.maximum(c00 * c11 - c01 * c01, 0.0))
     p = np.maximum(p, 1e-12 * q + 1e-300)
     lam = np.zeros_like(q)
     for _ in range(AREA_ITERATIONS):
         one = 1.0 - lam * lam
         f = p * (1.0 + lam * lam) + lam * q - target * one * one
         df = 2.0 * p * lam + q + 4.0 * target * lam * one
-        step = f / df
-        lam = np.clip(lam - step, -0.95, 0.95)
-        if np.abs(step).max() < AREA_STEP_TOL:
+        # Newton, but at most halfway to +-1 (where s' blows up) per step
+        new = np.clip(lam - f / df, 0.5 * (lam - 1.0), 0.5 * (lam + 1.0))
+        moved = np.abs(new - lam).max()
+        lam = new
+        if moved < AREA_STEP_TOL:
             break
     one = 1.0 - lam * lam
     a = (1.0 + lam * q / p) / one
     b = -lam / (p * one)
-    M = b[:, None, None] * C
-    M[:, 0, 0] += a
-    M[:, 1, 1] += a
-    P = np.matmul(F, M)
-    D = F - P
-    return P, np.einsum("mik,mik->m", D, D)
+    # P = F (a I + b C), column by column
+    P = np.empty_like(F)
+    P[:, :, 0] = (f0 * (a + b * c00) + f1 * (b * c01)).T
+    P[:, :, 1] = (f0 * (b * c01) + f1 * (a + b * c11)).T
+    D = (F - P).reshape(len(F), 6)
+    return P, np.einsum("mj,mj->m", D, D)
 
 
 @dataclass
@@ -339,9 +344,10 @@ class ShapeMatchingSolver:
         area = self.model.area
         assert area is not None
         Q = area.inplane[block]
-        P, distance = area_projection(np.einsum("mai,mak->mik", x, Q), area.targets[block])
+        P, distance = area_projection(np.matmul(x.transpose(0, 2, 1), Q), area.targets[block])
         w_a = area.weights[block]
-        weighted[block] += np.einsum("mak,mik->mai", Q, P * w_a[:, None, None])
+        P *= w_a[:, None, None]
+        weighted[block] += np.matmul(Q, P.transpose(0, 2, 1))
         return float(np.dot(w_a, distance))
 
     def residual_corners(self, positions: Array) -> Array:

@@ -11,9 +11,10 @@ from shrinkfold.sim.output import read_ply
 
 from tests.conftest import ROOT
 
-#: What the fitted model achieves on Table 2 (docs/simulation.md); the issue asks for 0.02 / 0.03.
-ONE_AXIS_BOUND = 0.035
-DUAL_AXIS_BOUND = 0.07
+#: The issue's one-axis target (met since the area term: worst 0.0175 in this build) and what the
+#: fitted model achieves on the held-out dual-axis rows (worst 0.049; the issue asks for 0.03).
+ONE_AXIS_BOUND = 0.02
+DUAL_AXIS_BOUND = 0.055
 
 
 def test_coupon_sheet_fold_against_table_2(cli, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
