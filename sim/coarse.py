@@ -27,7 +27,7 @@ from collections.abc import Callable
 import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
-from shrinkfold.sim.hessian import twist_factors
+from shrinkfold.sim.hessian import softened_factors
 from shrinkfold.sim.model import AreaTerm
 
 Array = NDArray[np.float64]
@@ -173,16 +173,19 @@ class CoarseSpace:
         elements = np.where(real, padded, 0).reshape(-1)
         k = len(elements)
         corners = positions[self.hexes[elements]]  # (k, 8, 3)
-        root_w = np.sqrt(np.where(real.reshape(-1), weights[elements], 0.0))
+        live = real.reshape(-1)
+        root_w = np.sqrt(np.where(live, weights[elements], 0.0))
         phi = self.corner_weights[elements]
         S = self._rotation_columns(elements, corners, centres)
         centred = corners - corners.mean(axis=1, keepdims=True)
-        B = twist_factors(centred, targets[elements]) * root_w[:, None, None]  # (k, 24, 3)
+        B = softened_factors(centred, targets[elements], weights, True, area, elements)
+        B *= live[:, None, None]  # (k, 24, r); the padding contributes nothing
         # C = P_e^T B (B is centred over the corners, so phi needs no centring here)
-        Ct = np.matmul(phi.transpose(0, 2, 1), B.reshape(k, 8, 9)).reshape(k, 4, 3, 3)
-        Cr = np.matmul(S.reshape(k, 24, 12).transpose(0, 2, 1), B).reshape(k, 4, 3, 3)
-        C4 = np.concatenate([Ct, Cr], axis=2).reshape(b, per_cell, 24, 3)
-        C = C4.transpose(0, 2, 1, 3).reshape(b, 24, 3 * per_cell)
+        r_b = B.shape[2]
+        Ct = np.matmul(phi.transpose(0, 2, 1), B.reshape(k, 8, 3 * r_b)).reshape(k, 4, 3, r_b)
+        Cr = np.matmul(S.reshape(k, 24, 12).transpose(0, 2, 1), B).reshape(k, 4, 3, r_b)
+        C4 = np.concatenate([Ct, Cr], axis=2).reshape(b, per_cell, 24, r_b)
+        C = C4.transpose(0, 2, 1, 3).reshape(b, 24, r_b * per_cell)
         # the constant part: D_e applied to the columns, stacked per cell
         phi_c = (phi - phi.mean(axis=1, keepdims=True)) * root_w[:, None, None]
         S_c = (S - S.mean(axis=1, keepdims=True)) * root_w[:, None, None, None, None]

@@ -22,6 +22,8 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
+from shrinkfold.sim.area import area_tangent_factors
+from shrinkfold.sim.model import AreaTerm
 
 Array = NDArray[np.float64]
 
@@ -61,6 +63,27 @@ def twist_factors(x: Array, targets: Array, project: bool = True) -> Array:
     lam, W = np.linalg.eigh(K)
     scale = np.sqrt(np.clip(lam, 0.0, 1.0 if project else None))
     return np.asarray(np.matmul(np.matmul(G, inv_root), W * scale[:, None, :]))
+
+
+def softened_factors(
+    x: Array,
+    targets: Array,
+    weights: Array,
+    project: bool = True,
+    area: AreaTerm | None = None,
+    elements: NDArray[np.int64] | slice = slice(None),
+) -> Array:
+    """(k, 24, r) B with B B^T what the Newton-type Hessian / 2 takes off L's blocks: the
+    weighted twists of every element (r = 3), and the area term's five tangent directions when
+    there is one (r = 8). ``x`` and ``targets`` are the elements' (``elements`` of the model's
+    ``weights`` and ``area``)."""
+    B = twist_factors(x, targets, project) * np.sqrt(weights[elements])[:, None, None]
+    if area is None:
+        return B
+    tangents = area_tangent_factors(
+        x, area.inplane[elements], area.weights[elements], area.targets[elements]
+    )
+    return np.concatenate([B, tangents], axis=2)
 
 
 def _block_rows(
@@ -125,11 +148,18 @@ class HessianAssembler:
         self.shape = (3 * n, 3 * n)
 
     def assemble(
-        self, weights: Array, x: Array, targets: Array, project: bool = True
+        self,
+        weights: Array,
+        x: Array,
+        targets: Array,
+        project: bool = True,
+        area: AreaTerm | None = None,
     ) -> sp.csc_matrix:
         """Half the projected Hessian at the centred corners ``x`` (m, 8, 3) mm, given the
-        elements' ``weights`` (m,) and centred ``targets`` (m, 8, 3) mm."""
-        B = twist_factors(x, targets, project) * np.sqrt(weights)[:, None, None]
+        elements' ``weights`` (m,) and centred ``targets`` (m, 8, 3) mm; with the model's
+        ``area`` term (whose L block the assembler's L holds) its tangent directions are taken
+        out (:func:`shrinkfold.sim.area.area_tangent_factors`)."""
+        B = softened_factors(x, targets, weights, project, area)
         twist = np.matmul(B, B.transpose(0, 2, 1)).reshape(-1)
         data = self._kron_data - np.bincount(
             self._twist_slot, weights=twist, minlength=len(self._kron_data)

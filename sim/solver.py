@@ -34,6 +34,7 @@ from typing import Any, Literal
 import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
+from shrinkfold.sim.area import area_projection
 from shrinkfold.sim.coarse import CoarseSpace, two_level_inverse
 from shrinkfold.sim.hessian import HessianAssembler
 from shrinkfold.sim.model import Model
@@ -56,9 +57,12 @@ HESSIAN_MIN_STEPS = 5
 #: AUTO refreshes once the steps since the last refresh cost this many times as much as it.
 HESSIAN_BALANCE = 2.0
 #: A refresh's cost in energy evaluations (local steps), the unit AUTO counts in so that a
-#: solve does not depend on the machine's speed or load. Two-level: measured 6-7 on the
-#: benchmark film at 50 and 100 mm. Full: its factor grows faster than n, about one
-#: evaluation per 700 elements (measured 23 s against 0.17 s per step at 92k elements).
+#: solve does not depend on the machine's speed or load. Two-level: a tuned figure rather
+#: than the measured one (a refresh costs about 22-25 evaluations at 50 mm, the area term
+#: included), because the fresher coarse Hessian saves steps: 7 / 14 / 24 / 40 took
+#: 279 / 295 / 337 / 385 steps and 31.8 / 31.2 / 34.2 / 39.2 s on the 50 mm benchmark film.
+#: Full: its factor grows faster than n, about one evaluation per 700 elements (measured
+#: 23 s against 0.17 s per step at 92k elements).
 TWO_LEVEL_REFRESH_EVALUATIONS = 7.0
 FULL_REFRESH_ELEMENTS_PER_EVALUATION = 700.0
 #: AUTO uses the projected Hessian up to this many elements. Its 3n x 3n factor grows faster
@@ -130,53 +134,6 @@ def polar_rotations(M: Array) -> Array:
         U[:, :, 2] *= d[:, None]
         R[bad] = U @ Vt
     return R
-
-
-#: Newton iterations of the area projection at most; its step tolerance (in lambda).
-AREA_ITERATIONS = 20
-AREA_STEP_TOL = 1e-13
-
-
-def area_projection(F: Array, target: Array) -> tuple[Array, Array]:
-    """The nearest 3 x 2 matrices of area ratio ``target`` to F, and the squared distances.
-
-    F (k, 3, 2) = U diag(s1, s2) V^T is moved to U diag(s1', s2') V^T with s1' s2' = target,
-    the nearest such point: s1' = (s1 + l s2) / (1 - l^2), s2' = (s2 + l s1) / (1 - l^2) for
-    the Lagrange multiplier l, the root of p (1 + l^2) + q l = target (1 - l^2)^2 with
-    p = s1 s2, q = s1^2 + s2^2. Then P = F M with M = a I + b F^T F (a 2 x 2 function of
-    F^T F), a = (1 + l q / p) / (1 - l^2), b = -l / (p (1 - l^2)): no SVD, and no division by
-    s1 - s2 (isotropically shrunk elements have s1 = s2).
-
-    Returns:
-        P (k, 3, 2) and |F - P|^2 (k,).
-    """
-    f0, f1 = F[:, :, 0].T, F[:, :, 1].T  # (3, k) each: the columns, as rows for speed
-    c00 = np.einsum("ik,ik->k", f0, f0)
-    c01 = np.einsum("ik,ik->k", f0, f1)
-    c11 = np.einsum("ik,ik->k", f1, f1)
-    q = c00 + c11
-    p = np.sqrt(np.maximum(c00 * c11 - c01 * c01, 0.0))
-    p = np.maximum(p, 1e-12 * q + 1e-300)
-    lam = np.zeros_like(q)
-    for _ in range(AREA_ITERATIONS):
-        one = 1.0 - lam * lam
-        f = p * (1.0 + lam * lam) + lam * q - target * one * one
-        df = 2.0 * p * lam + q + 4.0 * target * lam * one
-        # Newton, but at most halfway to +-1 (where s' blows up) per step
-        new = np.clip(lam - f / df, 0.5 * (lam - 1.0), 0.5 * (lam + 1.0))
-        moved = np.abs(new - lam).max()
-        lam = new
-        if moved < AREA_STEP_TOL:
-            break
-    one = 1.0 - lam * lam
-    a = (1.0 + lam * q / p) / one
-    b = -lam / (p * one)
-    # P = F (a I + b C), column by column
-    P = np.empty_like(F)
-    P[:, :, 0] = (f0 * (a + b * c00) + f1 * (b * c01)).T
-    P[:, :, 1] = (f0 * (b * c01) + f1 * (a + b * c11)).T
-    D = (F - P).reshape(len(F), 6)
-    return P, np.einsum("mj,mj->m", D, D)
 
 
 @dataclass
@@ -426,7 +383,7 @@ class ShapeMatchingSolver:
         x = self.centred_corners(positions, slice(None))
         if self._hessian is None:
             self._hessian = HessianAssembler(self.L, self.hexes)
-        H = self._hessian.assemble(self.weights, x, self.model.targets, project)
+        H = self._hessian.assemble(self.weights, x, self.model.targets, project, self.model.area)
         if not project:
             H = (H + 1e-9 * float(H.diagonal().mean()) * sp.identity(H.shape[0])).tocsc()
         try:

@@ -348,6 +348,7 @@ def run_simulation_stage(
             "side_difference": material.side_difference,
             "resin_stiffness": material.resin_stiffness,
             "resin_shrink": material.resin_shrink,
+            "poisson": material.poisson,
         },
         "heating": {
             "profile": profile.source,

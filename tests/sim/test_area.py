@@ -1,5 +1,5 @@
 """The in-plane area term that gives the shape matching a Poisson's ratio (sim/model.py AreaTerm,
-sim/solver.py area_projection)."""
+sim/area.py)."""
 
 from __future__ import annotations
 
@@ -7,9 +7,10 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from shrinkfold.sim.area import area_projection
 from shrinkfold.sim.mesh import build_mesh
 from shrinkfold.sim.model import Material, build_model
-from shrinkfold.sim.solver import ShapeMatchingSolver, State, area_projection
+from shrinkfold.sim.solver import ShapeMatchingSolver, State
 
 from shrinkfold.layout import layout_from_codes
 from tests.sim.test_sim import coupon
@@ -95,3 +96,38 @@ def test_the_area_term_keeps_the_fold_a_minimum_of_a_consistent_energy() -> None
     assert numeric == pytest.approx(2 * float(np.sum(G * direction)), rel=1e-6)
     result = solver.solve(State(mesh.vertices), max_iterations=2000, tol=1e-6)
     assert result.converged and np.all(np.diff(result.energy) <= 1e-12 * result.energy[0])
+
+
+@settings(max_examples=20, deadline=None)
+@given(s=st.floats(0.7, 1.3), target=st.floats(0.8, 1.1), seed=st.integers(0, 10_000))
+def test_the_area_hessian_factors_leave_the_exact_hessian_on_the_constraint_set(
+    s: float, target: float, seed: int
+) -> None:
+    """On the constraint set the Hessian of w_a dist^2 is 2 w_a g g^T; the preconditioners take
+    B B^T off L's block w_a Q Q^T (x) I_3, so what is left must be exactly that."""
+    from shrinkfold.sim.area import area_tangent_factors
+
+    rng = np.random.default_rng(seed)
+    rest = np.array([[i * 0.5, j * 0.5, k * 0.15] for k in (0, 1) for j in (0, 1) for i in (0, 1)])
+    rest -= rest.mean(axis=0)
+    Q = rest @ np.linalg.inv(rest.T @ rest)[:, :2]
+    U, V = _random_frame(rng)
+    in_plane = U @ np.diag([s, target / s]) @ V.T
+    F = np.concatenate([in_plane, rng.normal(size=(3, 1))], axis=1)
+    x = rest @ F.T  # an element whose in-plane area ratio is the target
+    w_a = 2.5
+
+    def gradient(corners: np.ndarray) -> np.ndarray:
+        Fx = corners.T @ Q
+        P, _ = area_projection(Fx[None], np.array([target]))
+        return (2 * w_a * Q @ (Fx - P[0]).T).reshape(-1)
+
+    h = 1e-6
+    numeric = np.empty((24, 24))
+    for k in range(24):
+        e = np.zeros(24)
+        e[k] = h
+        numeric[:, k] = (gradient(x + e.reshape(8, 3)) - gradient(x - e.reshape(8, 3))) / (2 * h)
+    B = area_tangent_factors(x[None], Q[None], np.array([w_a]), np.array([target]))[0]
+    left = 2 * (w_a * np.kron(Q @ Q.T, np.eye(3)) - B @ B.T)
+    assert np.abs(numeric - left).max() < 1e-6 * np.abs(left).max()

@@ -70,7 +70,7 @@ def test_coarse_hessian_is_the_galerkin_product(
     )
     corners = x[solver.hexes] - x[solver.hexes].mean(axis=1, keepdims=True)
     H = HessianAssembler(solver.L, solver.hexes).assemble(
-        solver.weights, corners, solver.model.targets
+        solver.weights, corners, solver.model.targets, area=solver.model.area
     )
     centres = space.centres(x)
     columns = []

@@ -77,3 +77,27 @@ def test_calibrate_writes_a_calibration_the_build_accepts(cli, tmp_path: Path) -
     bad.write_text("pattern,bar_width_mm\none_axis,1\n")
     err = cli("calibrate", bad, "-o", tmp_path / "x.toml")
     assert err.returncode == 1 and "missing columns" in err.stderr
+
+
+def test_calibrate_keeps_a_given_poissons_ratio_and_refuses_an_impossible_one(  # type: ignore[no-untyped-def]
+    cli, tmp_path: Path
+) -> None:
+    import tomllib
+
+    out = tmp_path / "nu.toml"
+    run = cli("calibrate", "-o", out, "--max-evals", "0", "--poisson", "0.3", "--quiet")
+    assert run.returncode == 0, run.stderr
+    sim = tomllib.loads(out.read_text())["sim"]
+    assert sim["poisson"] == 0.3
+    bad = cli("calibrate", "-o", tmp_path / "no.toml", "--max-evals", "0", "--poisson", "0.5")
+    assert bad.returncode == 1 and "--poisson 0.5" in bad.stderr
+    assert not (tmp_path / "no.toml").exists()
+    # a calibration file with an impossible [sim] poisson is refused where it is read
+    broken = tmp_path / "broken.toml"
+    broken.write_text(out.read_text().replace("poisson = 0.3", "poisson = 0.7"))
+    built = cli(
+        "build", ROOT / "designs" / "coupons.py", "--calibration", broken, "-o", tmp_path / "c"
+    )
+    assert built.returncode == 1 and "poisson = 0.7" in built.stderr
+    errors = [line for line in built.stderr.splitlines() if "error" in line]
+    assert len(errors) == 1 and str(broken) in errors[0]
