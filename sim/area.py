@@ -63,6 +63,34 @@ def area_projection(F: Array, target: Array) -> tuple[Array, Array]:
     return P, np.einsum("mj,mj->m", D, D)
 
 
+def _unit_normals(x: Array, inplane: Array, targets: Array) -> Array:
+    """(k, 6) the constraint set's unit normal at each element's projection P, F's entries
+    column by column: the gradient of the area |p0 x p1|, [p1 x m, m x p0], m = P's plane's
+    unit normal."""
+    F = np.matmul(x.transpose(0, 2, 1), inplane)
+    P, _ = area_projection(F, targets)
+    p0, p1 = P[:, :, 0], P[:, :, 1]
+    m = np.cross(p0, p1)
+    m /= np.maximum(np.linalg.norm(m, axis=1, keepdims=True), 1e-300)
+    n = np.concatenate([np.cross(p1, m), np.cross(m, p0)], axis=1)
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+    return np.asarray(n)
+
+
+def _to_corners(inplane: Array, directions: Array) -> Array:
+    """(k, 24, d) corner-space vectors Q U^T of F-space directions U (k, 6, d)."""
+    k, _, d = directions.shape
+    T = directions.reshape(k, 2, 3, d)  # (k, column j, row i, direction)
+    return np.asarray(np.einsum("kaj,kjid->kaid", inplane, T).reshape(k, 24, d))
+
+
+def area_normal_factors(x: Array, inplane: Array, weights: Array, targets: Array) -> Array:
+    """(k, 24, 1) sqrt(w_a) g, g = Q n^T: the area term's Hessian / 2 on its constraint set is
+    w_a g g^T. Arguments as :func:`area_tangent_factors`."""
+    n = _unit_normals(x, inplane, targets)
+    return np.asarray(_to_corners(inplane, n[:, :, None]) * np.sqrt(weights)[:, None, None])
+
+
 def area_tangent_factors(x: Array, inplane: Array, weights: Array, targets: Array) -> Array:
     """(k, 24, 5) B with B B^T = w_a (Q Q^T (x) I_3 - g g^T): L's area block minus its normal part.
 
@@ -70,28 +98,16 @@ def area_tangent_factors(x: Array, inplane: Array, weights: Array, targets: Arra
         x: (k, 8, 3) centred corners, mm. inplane: (k, 8, 2) Q. weights: (k,) w_a.
         targets: (k,) target area ratios.
 
-    n is the unit normal of the constraint set at the projection P (the gradient of the area
-    |p0 x p1|: [p1 x m, m x p0], m the unit normal of P's plane), g = Q n^T in corner space; the
-    five tangent directions are the rest of a Householder basis that starts with n.
+    The five tangent directions are the rest of a Householder basis that starts with the unit
+    normal n (:func:`area_normal_factors`).
     """
-    F = np.matmul(x.transpose(0, 2, 1), inplane)
-    P, _ = area_projection(F, targets)
-    p0, p1 = P[:, :, 0], P[:, :, 1]
-    m = np.cross(p0, p1)
-    m /= np.maximum(np.linalg.norm(m, axis=1, keepdims=True), 1e-300)
-    n = np.concatenate([np.cross(p1, m), np.cross(m, p0)], axis=1)  # (k, 6): columns stacked
-    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+    n = _unit_normals(x, inplane, targets)
     # Householder H = I - 2 v v^T / v^T v maps e_0 to n (v = e_0 - n, or e_0 + n when n ~ e_0
     # and H maps e_0 to -n): its columns 1..5 span n's complement
     sign = np.where(n[:, 0] > 0, -1.0, 1.0)
     v = -sign[:, None] * n
     v[:, 0] += 1.0
-    H = (
-        np.eye(6)[None]
-        - 2.0 * v[:, :, None] * v[:, None, :] / np.einsum("ki,ki->k", v, v)[:, None, None]
-    )
-    tangents = H[:, :, 1:]  # (k, 6, 5), rows = F's entries (column 0's three, then column 1's)
-    T = tangents.reshape(len(x), 2, 3, 5)  # (k, column j, row i, direction)
-    # corner a, component i: sum_j Q_aj T_ij
-    B = np.einsum("kaj,kjid->kaid", inplane, T).reshape(len(x), 24, 5)
-    return np.asarray(B * np.sqrt(weights)[:, None, None])
+    H = np.eye(6)[None] - 2.0 * v[:, :, None] * v[:, None, :] / np.einsum("ki,ki->k", v, v)[
+        :, None, None
+    ]
+    return np.asarray(_to_corners(inplane, H[:, :, 1:]) * np.sqrt(weights)[:, None, None])

@@ -27,7 +27,8 @@ from collections.abc import Callable
 import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
-from shrinkfold.sim.hessian import softened_factors
+from shrinkfold.sim.area import area_normal_factors
+from shrinkfold.sim.hessian import twist_factors
 from shrinkfold.sim.model import AreaTerm
 
 Array = NDArray[np.float64]
@@ -164,9 +165,10 @@ class CoarseSpace:
         element lists ``padded`` (b, per_cell). P_e's translation columns are phi (x) I_3, so
         the product is formed by blocks (tt, tr, rr) rather than from a (24, 24) P_e.
 
-        H_e's constant part is (w N + w_a Q Q^T) (x) I_3 (the area term's quadratic part, as
-        in L): both act on the corner index only, so they are one stack of corner rows,
-        D_e = [sqrt(w) N; sqrt(w_a) Q^T] with D_e^T D_e = w N + w_a Q Q^T."""
+        With the area term, H_e's area part on the constraint set is the rank-one w_a g g^T
+        (:func:`shrinkfold.sim.area.area_normal_factors`): the same as L's block w_a Q Q^T
+        (x) I_3 less its five tangent directions, which the full Hessian subtracts, at a
+        fraction of the cost."""
         m = len(self.hexes)
         b, per_cell = padded.shape
         real = padded < m
@@ -178,28 +180,22 @@ class CoarseSpace:
         phi = self.corner_weights[elements]
         S = self._rotation_columns(elements, corners, centres)
         centred = corners - corners.mean(axis=1, keepdims=True)
-        B = softened_factors(centred, targets[elements], weights, True, area, elements)
-        B *= live[:, None, None]  # (k, 24, r); the padding contributes nothing
+        B = twist_factors(centred, targets[elements]) * root_w[:, None, None]  # (k, 24, 3)
+        if area is not None:  # the normal goes in as a fourth column, added, not subtracted
+            g = area_normal_factors(
+                centred, area.inplane[elements], area.weights[elements], area.targets[elements]
+            )
+            B = np.concatenate([B, g * live[:, None, None]], axis=2)
         # C = P_e^T B (B is centred over the corners, so phi needs no centring here)
         r_b = B.shape[2]
         Ct = np.matmul(phi.transpose(0, 2, 1), B.reshape(k, 8, 3 * r_b)).reshape(k, 4, 3, r_b)
         Cr = np.matmul(S.reshape(k, 24, 12).transpose(0, 2, 1), B).reshape(k, 4, 3, r_b)
         C4 = np.concatenate([Ct, Cr], axis=2).reshape(b, per_cell, 24, r_b)
-        C = C4.transpose(0, 2, 1, 3).reshape(b, 24, r_b * per_cell)
-        # the constant part: D_e applied to the columns, stacked per cell
+        C = C4.transpose(0, 2, 1, 3)  # (b, 24, per_cell, r_b)
+        # the constant part (w N) (x) I_3: the centred, weighted columns, stacked per cell
         phi_c = (phi - phi.mean(axis=1, keepdims=True)) * root_w[:, None, None]
         S_c = (S - S.mean(axis=1, keepdims=True)) * root_w[:, None, None, None, None]
-        if area is not None:
-            Q = area.inplane[elements]
-            root_a = np.sqrt(np.where(real.reshape(-1), area.weights[elements], 0.0))
-            phi_c = np.concatenate(
-                [phi_c, np.einsum("mak,mal->mkl", Q, phi) * root_a[:, None, None]], axis=1
-            )
-            S_c = np.concatenate(
-                [S_c, np.einsum("mak,maiLj->mkiLj", Q, S) * root_a[:, None, None, None, None]],
-                axis=1,
-            )
-        r = phi_c.shape[1]  # rows of D_e
+        r = phi_c.shape[1]  # corner rows per element
         phi_cell = phi_c.reshape(b, per_cell * r, 4)
         tt = np.matmul(phi_cell.transpose(0, 2, 1), phi_cell)  # (b, k, l)
         tr = np.matmul(phi_cell.transpose(0, 2, 1), S_c.reshape(b, per_cell * r, 36))
@@ -213,7 +209,11 @@ class CoarseSpace:
         blocks[:, :, 3:, :, :3] = tr.transpose(0, 3, 4, 1, 2)
         blocks[:, :, 3:, :, 3:] = rr
         A = blocks.reshape(b, 24, 24)
-        A -= np.matmul(C, C.transpose(0, 2, 1))
+        twists = np.ascontiguousarray(C[..., :3]).reshape(b, 24, 3 * per_cell)
+        A -= np.matmul(twists, twists.transpose(0, 2, 1))
+        if r_b > 3:
+            normals = np.ascontiguousarray(C[..., 3]).reshape(b, 24, per_cell)
+            A += np.matmul(normals, normals.transpose(0, 2, 1))
         return A
 
     def assemble(
