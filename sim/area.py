@@ -107,7 +107,40 @@ def area_tangent_factors(x: Array, inplane: Array, weights: Array, targets: Arra
     sign = np.where(n[:, 0] > 0, -1.0, 1.0)
     v = -sign[:, None] * n
     v[:, 0] += 1.0
-    H = np.eye(6)[None] - 2.0 * v[:, :, None] * v[:, None, :] / np.einsum("ki,ki->k", v, v)[
-        :, None, None
-    ]
+    H = (
+        np.eye(6)[None]
+        - 2.0 * v[:, :, None] * v[:, None, :] / np.einsum("ki,ki->k", v, v)[:, None, None]
+    )
     return np.asarray(_to_corners(inplane, H[:, :, 1:]) * np.sqrt(weights)[:, None, None])
+
+
+#: Step of the central differences of the projection in F-space (F's entries are about 1).
+PROJECTION_STEP = 1e-6
+
+
+def area_exact_factors(x: Array, inplane: Array, weights: Array, targets: Array) -> Array:
+    """(k, 24, 6) B with B B^T = w_a Q J_P Q^T-ish: L's area block less the exact Hessian / 2.
+
+    Off the constraint set the Hessian of w_a dist^2 is 2 w_a (I - J_P), J_P the projection's
+    Jacobian, whose tangent eigenvalues are 1 +- (distance x curvature) rather than 1. The
+    sensitivities need that (the normal-only Hessian put them 8 % off on a coupon at
+    nu = 0.45), so J_P is taken by central differences of :func:`area_projection` in the six
+    entries of F (vectorised over the elements), symmetrised, and factored by its eigenvectors
+    (eigenvalues clamped at 0; J_P of a projection has none below). Arguments as
+    :func:`area_tangent_factors`.
+    """
+    k = len(x)
+    F = np.matmul(x.transpose(0, 2, 1), inplane)
+    J = np.empty((k, 6, 6))
+    for e in range(6):
+        i, j = e % 3, e // 3  # entry e of the column-by-column ordering
+        step = np.zeros((3, 2))
+        step[i, j] = PROJECTION_STEP
+        up, _ = area_projection(F + step, targets)
+        down, _ = area_projection(F - step, targets)
+        d = (up - down) / (2 * PROJECTION_STEP)
+        J[:, :, e] = np.concatenate([d[:, :, 0], d[:, :, 1]], axis=1)
+    J = 0.5 * (J + J.transpose(0, 2, 1))
+    lam, V = np.linalg.eigh(J)
+    directions = V * np.sqrt(np.maximum(lam, 0.0))[:, None, :]
+    return np.asarray(_to_corners(inplane, directions) * np.sqrt(weights)[:, None, None])

@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
-from shrinkfold.sim.area import area_tangent_factors
+from shrinkfold.sim.area import area_exact_factors, area_tangent_factors
 from shrinkfold.sim.model import AreaTerm
 
 Array = NDArray[np.float64]
@@ -74,15 +74,15 @@ def softened_factors(
     elements: NDArray[np.int64] | slice = slice(None),
 ) -> Array:
     """(k, 24, r) B with B B^T what the Newton-type Hessian / 2 takes off L's blocks: the
-    weighted twists of every element (r = 3), and the area term's five tangent directions when
-    there is one (r = 8). ``x`` and ``targets`` are the elements' (``elements`` of the model's
-    ``weights`` and ``area``)."""
+    weighted twists of every element (r = 3), and with an area term its five tangent directions
+    (r = 8; ``project=False``: the exact curvature of its projection, r = 9). ``x`` and
+    ``targets`` are the elements' (``elements`` of the model's ``weights`` and ``area``)."""
     B = twist_factors(x, targets, project) * np.sqrt(weights[elements])[:, None, None]
     if area is None:
         return B
-    tangents = area_tangent_factors(
-        x, area.inplane[elements], area.weights[elements], area.targets[elements]
-    )
+    # the preconditioner's PSD normal-only Hessian, or the exact one for sensitivities
+    factors = area_tangent_factors if project else area_exact_factors
+    tangents = factors(x, area.inplane[elements], area.weights[elements], area.targets[elements])
     return np.concatenate([B, tangents], axis=2)
 
 

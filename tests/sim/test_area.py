@@ -99,22 +99,28 @@ def test_the_area_term_keeps_the_fold_a_minimum_of_a_consistent_energy() -> None
 
 
 @settings(max_examples=20, deadline=None)
-@given(s=st.floats(0.7, 1.3), target=st.floats(0.8, 1.1), seed=st.integers(0, 10_000))
-def test_the_area_hessian_factors_leave_the_exact_hessian_on_the_constraint_set(
-    s: float, target: float, seed: int
+@given(
+    s=st.floats(0.7, 1.3),
+    target=st.floats(0.8, 1.1),
+    off=st.sampled_from([1.0, 0.97, 1.05]),
+    seed=st.integers(0, 10_000),
+)
+def test_the_area_hessian_factors_leave_the_exact_hessian(
+    s: float, target: float, off: float, seed: int
 ) -> None:
-    """On the constraint set the Hessian of w_a dist^2 is 2 w_a g g^T; the preconditioners take
-    B B^T off L's block w_a Q Q^T (x) I_3, so what is left must be exactly that."""
-    from shrinkfold.sim.area import area_tangent_factors
+    """The Newton-type Hessians take B B^T off L's block w_a Q Q^T (x) I_3. On the constraint
+    set (``off`` = 1) what is left of the preconditioner's factors must be the exact Hessian
+    2 w_a g g^T; the sensitivities' factors must leave the exact Hessian anywhere."""
+    from shrinkfold.sim.area import area_exact_factors, area_tangent_factors
 
     rng = np.random.default_rng(seed)
     rest = np.array([[i * 0.5, j * 0.5, k * 0.15] for k in (0, 1) for j in (0, 1) for i in (0, 1)])
     rest -= rest.mean(axis=0)
     Q = rest @ np.linalg.inv(rest.T @ rest)[:, :2]
     U, V = _random_frame(rng)
-    in_plane = U @ np.diag([s, target / s]) @ V.T
+    in_plane = U @ np.diag([s, off * target / s]) @ V.T
     F = np.concatenate([in_plane, rng.normal(size=(3, 1))], axis=1)
-    x = rest @ F.T  # an element whose in-plane area ratio is the target
+    x = rest @ F.T  # an element whose in-plane area ratio is off x the target
     w_a = 2.5
 
     def gradient(corners: np.ndarray) -> np.ndarray:
@@ -128,6 +134,13 @@ def test_the_area_hessian_factors_leave_the_exact_hessian_on_the_constraint_set(
         e = np.zeros(24)
         e[k] = h
         numeric[:, k] = (gradient(x + e.reshape(8, 3)) - gradient(x - e.reshape(8, 3))) / (2 * h)
-    B = area_tangent_factors(x[None], Q[None], np.array([w_a]), np.array([target]))[0]
-    left = 2 * (w_a * np.kron(Q @ Q.T, np.eye(3)) - B @ B.T)
-    assert np.abs(numeric - left).max() < 1e-6 * np.abs(left).max()
+    args = (x[None], Q[None], np.array([w_a]), np.array([target]))
+    factors = [area_exact_factors] + ([area_tangent_factors] if off == 1.0 else [])
+    for factor in factors:
+        B = factor(*args)[0]
+        left = 2 * (w_a * np.kron(Q @ Q.T, np.eye(3)) - B @ B.T)
+        assert np.abs(numeric - left).max() < 1e-5 * np.abs(left).max(), factor.__name__
+    if off != 1.0:  # off the set the normal-only Hessian is not exact: the test can tell
+        B = area_tangent_factors(*args)[0]
+        left = 2 * (w_a * np.kron(Q @ Q.T, np.eye(3)) - B @ B.T)
+        assert np.abs(numeric - left).max() > 1e-3 * np.abs(left).max()

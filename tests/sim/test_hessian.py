@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 import scipy.sparse as sp
@@ -17,10 +19,10 @@ from shrinkfold.layout import layout_from_codes
 from tests.sim.test_sim import MATERIAL, coupon
 
 
-def folding_solver() -> tuple[ShapeMatchingSolver, np.ndarray]:
+def folding_solver(poisson: float = 0.0) -> tuple[ShapeMatchingSolver, np.ndarray]:
     """A one-axis coupon's solver and a part-folded state (a few steps from flat)."""
     mesh = build_mesh(layout_from_codes(coupon(1.0)), 0.5)
-    solver = ShapeMatchingSolver(build_model(mesh, MATERIAL))
+    solver = ShapeMatchingSolver(build_model(mesh, replace(MATERIAL, poisson=poisson)))
     return solver, solver.solve(State(mesh.vertices), max_iterations=15).state.positions
 
 
@@ -34,10 +36,15 @@ def gradient(solver: ShapeMatchingSolver, positions: np.ndarray) -> np.ndarray:
     return np.asarray(solver.L @ positions - solver.rhs(positions))
 
 
-def test_unprojected_hessian_is_the_derivative_of_the_gradient() -> None:
-    solver, x = folding_solver()
+@pytest.mark.parametrize("poisson", [0.0, 0.45])
+def test_unprojected_hessian_is_the_derivative_of_the_gradient(poisson: float) -> None:
+    solver, x = folding_solver(poisson)
     H = HessianAssembler(solver.L, solver.hexes).assemble(
-        solver.weights, centred_corners(solver, x), solver.model.targets, project=False
+        solver.weights,
+        centred_corners(solver, x),
+        solver.model.targets,
+        project=False,
+        area=solver.model.area,
     )
     rng = np.random.default_rng(3)
     for _ in range(3):

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from shrinkfold.sim.mesh import RESIN_BOTTOM, build_mesh
@@ -27,9 +29,11 @@ def pair_lengths(x: np.ndarray, pairs: np.ndarray) -> np.ndarray:
     return np.asarray(np.linalg.norm(x[pairs[:, 0]] - x[pairs[:, 1]], axis=1))
 
 
-def test_sensitivity_matches_the_central_difference_of_two_solves() -> None:
+@pytest.mark.parametrize("poisson", [0.0, 0.45])
+def test_sensitivity_matches_the_central_difference_of_two_solves(poisson: float) -> None:
+    # with the area term its weights follow the shape-matching ones (w_a is proportional to w)
     mesh = build_mesh(layout_from_codes(coupon(1.0, size=8.0)), 0.5)
-    model = build_model(mesh, MATERIAL)
+    model = build_model(mesh, replace(MATERIAL, poisson=poisson))
     solver, x = solved(model)
     # stiffen the resin of the bars on one side of the centre line (an asymmetric change)
     centre = mesh.vertices[mesh.hexes].mean(axis=1)
@@ -41,7 +45,10 @@ def test_sensitivity_matches_the_central_difference_of_two_solves() -> None:
     for sign in (1.0, -1.0):
         weights = model.weights.copy()
         weights[elements] += sign * eps * dw
-        folds.append(solved(Model(mesh, model.targets, weights, model.material))[1])
+        area = model.area
+        if area is not None:
+            area = replace(area, weights=area.weights * weights / model.weights)
+        folds.append(solved(Model(mesh, model.targets, weights, model.material, area))[1])
     rng = np.random.default_rng(0)
     pairs = rng.integers(0, mesh.n_vertices, size=(200, 2))
     pairs = pairs[pairs[:, 0] != pairs[:, 1]]
