@@ -44,12 +44,19 @@ def sample_surface(V: Array, F: IntArray, rng: np.random.Generator) -> Array:
 
 
 def closest_points(V: Array, F: IntArray, points: Array) -> tuple[Array, Array]:
-    """(closest points (k, 3), distances (k,)) of ``points`` on the triangle mesh V, F (mm)."""
-    import trimesh
+    """(closest points (k, 3), distances (k,)) of ``points`` on the triangle mesh V, F (mm).
 
-    mesh = trimesh.Trimesh(V, F, process=False)
-    closest, distance, _ = trimesh.proximity.closest_point(mesh, points)  # type: ignore[no-untyped-call]
-    return np.asarray(closest), np.asarray(distance)
+    libigl's AABB tree: on the gentle bowl (4.7k triangles, 20k points) 0.05 s against 2.0 s for
+    trimesh's r-tree query, distances equal to 1e-8 mm (it was most of the inverse-design
+    loop's time outside the solves)."""
+    import igl
+
+    squared, _, closest = igl.point_mesh_squared_distance(
+        np.ascontiguousarray(points, dtype=np.float64),
+        np.ascontiguousarray(V, dtype=np.float64),
+        np.ascontiguousarray(F, dtype=np.int64),
+    )
+    return np.asarray(closest, dtype=np.float64), np.sqrt(np.maximum(squared, 0.0))
 
 
 def fold_distance(
