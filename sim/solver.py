@@ -1,8 +1,10 @@
 """Shape-matching solver (paper Eq. 1-2): L-BFGS (default) or Anderson acceleration.
 
 E(V) = sum_i w_i || N V_i - N V'_i ||^2, N = I_8 - 1/8, where V'_i is element i's target shape
-rotated onto it (the projection). Local step: the best-fit rotation of every element at once
-(batched SVD). Global step: one sparse SPD solve with the matrix L = sum_i w_i S_i^T N S_i,
+rotated onto it (the projection), plus the in-plane area term of :mod:`shrinkfold.sim.area` when
+the model has a Poisson's ratio (a projection too, so everything below holds for it). Local
+step: the best-fit rotation of every element at once (batched polar iteration). Global step: one
+sparse SPD solve with the matrix L = sum_i w_i S_i^T N S_i (+ the area term's w_a Q Q^T),
 factorised once (CHOLMOD with a fill-reducing ordering, scipy's SuperLU as the fallback).
 
 Plain local/global iteration barely folds a thin film (bending is the softest mode), so Anderson
