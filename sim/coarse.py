@@ -195,12 +195,11 @@ class CoarseSpace:
         # the constant part (w N) (x) I_3: the centred, weighted columns, stacked per cell
         phi_c = (phi - phi.mean(axis=1, keepdims=True)) * root_w[:, None, None]
         S_c = (S - S.mean(axis=1, keepdims=True)) * root_w[:, None, None, None, None]
-        r = phi_c.shape[1]  # corner rows per element
-        phi_cell = phi_c.reshape(b, per_cell * r, 4)
+        phi_cell = phi_c.reshape(b, per_cell * 8, 4)
         tt = np.matmul(phi_cell.transpose(0, 2, 1), phi_cell)  # (b, k, l)
-        tr = np.matmul(phi_cell.transpose(0, 2, 1), S_c.reshape(b, per_cell * r, 36))
+        tr = np.matmul(phi_cell.transpose(0, 2, 1), S_c.reshape(b, per_cell * 8, 36))
         tr = tr.reshape(b, 4, 3, 4, 3)  # (k, d, l, j)
-        rows = S_c.reshape(b, per_cell * r * 3, 12)
+        rows = S_c.reshape(b, per_cell * 24, 12)
         rr = np.matmul(rows.transpose(0, 2, 1), rows).reshape(b, 4, 3, 4, 3)
         blocks = np.zeros((b, 4, 6, 4, 6))
         for d in range(3):

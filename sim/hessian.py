@@ -71,19 +71,16 @@ def softened_factors(
     weights: Array,
     project: bool = True,
     area: AreaTerm | None = None,
-    elements: NDArray[np.int64] | slice = slice(None),
 ) -> Array:
-    """(k, 24, r) B with B B^T what the Newton-type Hessian / 2 takes off L's blocks: the
+    """(m, 24, r) B with B B^T what the Newton-type Hessian / 2 takes off L's blocks: the
     weighted twists of every element (r = 3), and with an area term its five tangent directions
-    (r = 8; ``project=False``: the exact curvature of its projection, r = 9). ``x`` and
-    ``targets`` are the elements' (``elements`` of the model's ``weights`` and ``area``)."""
-    B = twist_factors(x, targets, project) * np.sqrt(weights[elements])[:, None, None]
+    (r = 8; ``project=False``: the exact curvature of its projection, r = 9)."""
+    B = twist_factors(x, targets, project) * np.sqrt(weights)[:, None, None]
     if area is None:
         return B
     # the preconditioner's PSD normal-only Hessian, or the exact one for sensitivities
     factors = area_tangent_factors if project else area_exact_factors
-    tangents = factors(x, area.inplane[elements], area.weights[elements], area.targets[elements])
-    return np.concatenate([B, tangents], axis=2)
+    return np.concatenate([B, factors(x, area.inplane, area.weights, area.targets)], axis=2)
 
 
 def _block_rows(

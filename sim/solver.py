@@ -39,7 +39,7 @@ from numpy.typing import NDArray
 from shrinkfold.sim.area import area_projection
 from shrinkfold.sim.coarse import CoarseSpace, two_level_inverse
 from shrinkfold.sim.hessian import HessianAssembler
-from shrinkfold.sim.model import Model
+from shrinkfold.sim.model import AreaTerm, Model
 
 Array = NDArray[np.float64]
 
@@ -136,6 +136,16 @@ def polar_rotations(M: Array) -> Array:
         U[:, :, 2] *= d[:, None]
         R[bad] = U @ Vt
     return R
+
+
+def _area_part(area: AreaTerm, block: slice, x: Array) -> tuple[float, Array]:
+    """The area term of the elements ``block`` at their centred corners ``x`` (k, 8, 3): its
+    energy and its share w_a Q P^T (k, 8, 3) of the right-hand side's corner vectors."""
+    Q = area.inplane[block]
+    P, distance = area_projection(np.matmul(x.transpose(0, 2, 1), Q), area.targets[block])
+    w_a = area.weights[block]
+    P *= w_a[:, None, None]
+    return float(np.dot(w_a, distance)), np.matmul(Q, P.transpose(0, 2, 1))
 
 
 @dataclass
@@ -288,38 +298,28 @@ class ShapeMatchingSolver:
             T = targets[block]
             R_b = polar_rotations(np.matmul(x.transpose(0, 2, 1), T))
             rotated = np.matmul(T, R_b.transpose(0, 2, 1))
+            if area is not None:  # before x is overwritten by its residual
+                area_energy, area_weighted = _area_part(area, block, x)
+                energy += area_energy
             x -= rotated
             w = weights[block]
             energy += float(np.einsum("m,mai,mai->", w, x, x))
             R[block] = R_b
             np.multiply(rotated, w[:, None, None], out=weighted[block])
             if area is not None:
-                energy += self._add_area(block, x + rotated, weighted)
+                weighted[block] += area_weighted
         return R, energy, weighted
-
-    def _add_area(self, block: slice, x: Array, weighted: Array) -> float:
-        """The area term of the elements ``block`` at their centred corners ``x`` (k, 8, 3):
-        w_a Q P^T added to ``weighted``, its energy returned."""
-        area = self.model.area
-        assert area is not None
-        Q = area.inplane[block]
-        P, distance = area_projection(np.matmul(x.transpose(0, 2, 1), Q), area.targets[block])
-        w_a = area.weights[block]
-        P *= w_a[:, None, None]
-        weighted[block] += np.matmul(Q, P.transpose(0, 2, 1))
-        return float(np.dot(w_a, distance))
 
     def residual_corners(self, positions: Array) -> Array:
         """(m, 8, 3) half of each element's energy gradient per unit of its weight w (the area
         weight is proportional to w): the corners minus their projection."""
         _, _, weighted = self._evaluate(positions)
         x = self.centred_corners(positions, slice(None))
+        w = np.where(self.weights > 0, self.weights, 1.0)
         area = self.model.area
         if area is not None:
             Q = area.inplane
-            share = area.weights / np.where(self.weights > 0, self.weights, 1.0)
-            x = x + np.einsum("mak,mbk,mbi->mai", Q, Q, x) * share[:, None, None]
-        w = np.where(self.weights > 0, self.weights, 1.0)
+            x = x + np.einsum("mak,mbk,mbi->mai", Q, Q, x) * (area.weights / w)[:, None, None]
         return np.asarray(x - weighted / w[:, None, None])
 
     def centred_corners(self, positions: Array, elements: slice | NDArray[np.int64]) -> Array:
