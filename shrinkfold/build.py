@@ -23,7 +23,13 @@ from shrinkfold.checks import Check, first_failure, layout_checks, summary
 from shrinkfold.codes import Codes, codes_to_json, parse_codes, read_codes, write_codes
 from shrinkfold.design import run_design_script
 from shrinkfold.errors import ShrinkfoldError, atomic_directory, atomic_write_text
-from shrinkfold.layout import Layout, layout_from_codes, place_on_film, write_layout
+from shrinkfold.layout import (
+    Layout,
+    attach_clamps,
+    layout_from_codes,
+    place_on_film,
+    write_layout,
+)
 
 SURFACE_SUFFIXES: Final = (".stl", ".obj", ".ply", ".step", ".stp", ".brep")
 SKIPPABLE: Final = ("sim", "masks", "report")
@@ -43,6 +49,8 @@ class BuildOptions:
     units: str = "mm"
     element_mm: float | None = None
     optimize: bool = False
+    #: metric control: two-sided clamps where a doubly curved target must shrink less
+    clamps: bool = True
     argv: Sequence[str] = field(default_factory=lambda: list(sys.argv))
 
 
@@ -79,7 +87,8 @@ def load_source(source: Path, options: BuildOptions) -> tuple[str, Codes]:
         )
     from shrinkfold.surface.state import begin
 
-    begin(options.calibration, options.units)  # forget an earlier source's surface mapping
+    # forget an earlier source's surface mapping
+    begin(options.calibration, options.units, options.clamps)
     if not source.exists():
         raise ShrinkfoldError(f"{source}: no such file")
     if source.is_dir():
@@ -300,8 +309,15 @@ def provenance(source: Path, options: BuildOptions, calibration: Calibration) ->
 def resolve_patterns(codes: Codes, calibration: Calibration, source: str) -> Codes:
     """Every missing pattern chosen from phi (the calibration's lookup), and those of clipped
     patches moved onto the film the outline keeps; explicit patterns stay as written."""
+    from shrinkfold.surface.mapper import current
+
     chosen = [p.key for p in codes.patches if p.pattern is None]
-    return place_on_film(assign_patterns(codes, calibration, source), chosen)
+    codes = place_on_film(assign_patterns(codes, calibration, source), chosen)
+    mapping = current()
+    if mapping is None or not mapping.clamps:
+        return codes
+    # metric control's clamps (surface sources only) join the patterns the lookup chose
+    return attach_clamps(codes, {k: e for k, e in mapping.clamps.items() if k in chosen})
 
 
 def build(source: Path | str, options: BuildOptions, progress: Progress = _quiet) -> BuildResult:

@@ -34,6 +34,7 @@ from typing import Any, Final, Literal, cast
 import numpy as np
 
 from shrinkfold.arcs import rescale_arc
+from shrinkfold.clamp import ClampCurve, parse_clamp
 from shrinkfold.codes import (
     NO_PATTERN,
     SIDE_FOR_ORIENTATION,
@@ -115,6 +116,8 @@ class Calibration:
         sim: the simulator's fitted material parameters (``[sim]`` table; empty = defaults).
         lookup: the synthesized pattern families (``[[lookup.*]]`` tables, issue 7), or None:
             then every pattern is the paper's, interpolated on the Table 2 curve.
+        clamp: the synthesized clamp edge -> in-plane shrink table (``[clamp]``,
+            :mod:`shrinkfold.clamp`), or None: then no patch gets a two-sided clamp.
     """
 
     name: str
@@ -130,6 +133,7 @@ class Calibration:
     curves: Mapping[str, Curve]
     sim: Mapping[str, float] = field(default_factory=dict)
     lookup: PatternLookup | None = None
+    clamp: ClampCurve | None = None
 
     @property
     def ref(self) -> CalibrationRef:
@@ -199,7 +203,8 @@ class Calibration:
             if self.lookup is not None
             else None
         )
-        return replace(self, patch_size_mm=patch_size_mm, curves=curves, lookup=lookup)
+        clamp = self.clamp.for_patch_size(patch_size_mm) if self.clamp is not None else None
+        return replace(self, patch_size_mm=patch_size_mm, curves=curves, lookup=lookup, clamp=clamp)
 
     def pattern_for(self, patch: Patch) -> Pattern:
         """The pattern this calibration gives a patch's code (type, phi, orientation).
@@ -419,6 +424,7 @@ def parse_calibration(text: str, source: str) -> Calibration:
         curves=curves,
         sim={k: float(v) for k, v in sim.items()},
         lookup=parse_lookup(doc.get("lookup"), patch_mm, source),
+        clamp=parse_clamp(doc.get("clamp"), patch_mm, source),
     )
 
 

@@ -65,6 +65,12 @@ def make_parser() -> argparse.ArgumentParser:
         "--allow-failed-checks", action="store_true", help="write OUT even if checks fail"
     )
     b.add_argument("--optimize", action="store_true", help="closed-loop pattern optimisation")
+    b.add_argument(
+        "--no-clamps",
+        dest="clamps",
+        action="store_false",
+        help="no two-sided clamps (metric control of doubly curved targets; docs/patterns.md)",
+    )
     b.add_argument("--units", choices=UNITS, default="mm", help="units of a surface SOURCE")
     b.set_defaults(run=_cmd_build)
 
@@ -169,6 +175,7 @@ def _cmd_build(args: argparse.Namespace) -> int:
         units=args.units,
         element_mm=args.element_mm,
         optimize=args.optimize,
+        clamps=args.clamps,
     )
     result = build(args.source, options, _progress(args.quiet))
     failed = [c for c in result.checks if c.failed]

@@ -51,6 +51,11 @@ FAMILY_PARAMS: Final[dict[str, tuple[str, ...]]] = {
 #: ``params`` key every drawn kind accepts: the pattern's shift [du, dv] in the patch frame (mm),
 #: set where the outline clips a patch so the pattern lands on the film that is kept.
 OFFSET_PARAM: Final = "offset_mm"
+#: ``params`` key any pattern (``none`` included) accepts: the edge of a square of resin centred
+#: on the patch, sides along its frame, printed on **both** sides (docs/patterns.md, metric
+#: control). Coated on both faces the film there neither shrinks nor bends, so the patch shrinks
+#: less in plane: the graded in-plane shrink a doubly curved target needs.
+CLAMP_PARAM: Final = "clamp_mm"
 #: Most parallel bars a one-axis pattern may have (issue 7: the families' bar count is 1-3).
 MAX_BARS: Final = 3
 #: Slack of the family rules, mm: values written at 1e-6 mm resolution must read back valid.
@@ -140,8 +145,25 @@ class Pattern:
             return (0.0, 0.0)
         return (float(value[0]), float(value[1]))
 
+    @property
+    def clamp_mm(self) -> float | None:
+        """Edge of the two-sided clamp square (mm, ``params.clamp_mm``); None without one.
+
+        Raises:
+            ValueError: ``params.clamp_mm`` is not a finite number.
+        """
+        return _param_number(self.params, CLAMP_PARAM) if CLAMP_PARAM in self.params else None
+
 
 NO_PATTERN: Final = Pattern()
+
+
+def with_clamp(pattern: Pattern, clamp_mm: float | None) -> Pattern:
+    """``pattern`` with its two-sided clamp set to ``clamp_mm`` (None or 0: removed)."""
+    params = {k: v for k, v in pattern.params.items() if k != CLAMP_PARAM}
+    if clamp_mm:
+        params[CLAMP_PARAM] = float(clamp_mm)
+    return replace(pattern, params=params)
 
 
 def _param_number(params: Mapping[str, Any], key: str) -> float:
@@ -214,6 +236,20 @@ def validate_pattern(pattern: Pattern, patch_size_mm: float | None) -> None:
             raise ValueError(
                 f"field 'params.{OFFSET_PARAM}' {json.dumps(value)} moves the pattern's centre "
                 f"off the {L:g} mm patch (at most {reach:.4g} mm from its centre)"
+            )
+    if CLAMP_PARAM in pattern.params:
+        edge = pattern.clamp_mm
+        assert edge is not None
+        if edge < MIN_FEATURE_MM - _FAMILY_TOL_MM:
+            raise ValueError(
+                f"field 'params.{CLAMP_PARAM}' {edge:g} mm is below the {MIN_FEATURE_MM} mm "
+                f"MIP-SL minimum"
+            )
+        span = None if L is None else L - PATTERN_CLEARANCE_MM
+        if span is not None and edge > span + _FAMILY_TOL_MM:
+            raise ValueError(
+                f"field 'params.{CLAMP_PARAM}' {edge:g} mm is wider than L - "
+                f"{PATTERN_CLEARANCE_MM:g} = {span:g} mm (the clearance to the next patch)"
             )
     for key in pattern.params:
         owners = [k for k, keys in FAMILY_PARAMS.items() if key in keys]

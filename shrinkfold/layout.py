@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Final
@@ -27,12 +27,17 @@ from shrinkfold.codes import (
     Patch,
     Pattern,
     Piece,
-    Side,
     dash_extent,
     dots_per_row,
+    with_clamp,
 )
 from shrinkfold.errors import ShrinkfoldError, atomic_write_text
-from shrinkfold.rules import AREA_EPS_MM2, FEATURE_PROBE_MM, PATTERN_CLEARANCE_MM
+from shrinkfold.rules import (
+    AREA_EPS_MM2,
+    FEATURE_PROBE_MM,
+    MIN_FEATURE_MM,
+    PATTERN_CLEARANCE_MM,
+)
 
 LAYOUT_VERSION: Final = 1
 
@@ -339,6 +344,26 @@ def patch_pattern(
     return cs
 
 
+def patch_clamp(
+    patch: Patch, patch_size_mm: float, clip: mf.CrossSection | None = None
+) -> mf.CrossSection:
+    """The two-sided clamp square of one patch (``params.clamp_mm``) in world coordinates,
+    clipped to the film like the pattern; empty without one. The same shape goes on both sides.
+    """
+    edge = patch.pattern.clamp_mm if patch.pattern is not None else None
+    if not edge:
+        return mf.CrossSection()
+    h = edge / 2
+    ring = frame_to_world([_rect(-h, h, -h, h)], patch.center_mm, patch.axis_deg)[0]
+    cs = mf.CrossSection([np.ascontiguousarray(ring)], mf.FillRule.NonZero)
+    if clip is not None:
+        unclipped = cs
+        cs = cs ^ clip
+        if abs(cs.area() - unclipped.area()) > AREA_EPS_MM2 and _has_sliver(cs):
+            cs = _drop_slivers(cs)
+    return cs
+
+
 def _has_sliver(cs: mf.CrossSection) -> bool:
     """Whether a component of ``cs`` vanishes under the 0.5 mm rule's inward probe."""
     probe = FEATURE_PROBE_MM
@@ -395,6 +420,52 @@ def _centroid(cs: mf.CrossSection) -> Array2:
         area += 0.5 * float(cross.sum())
         moment += ((r + q) * cross[:, None]).sum(axis=0) / 6.0
     return moment / area
+
+
+#: Steps (mm) a clamp edge may move, either way, to keep clear of the pattern on its side.
+CLAMP_FIT_STEP_MM: Final = 0.1
+CLAMP_FIT_REACH_MM: Final = 3.0
+
+
+def _clamp_clears(patch: Patch, L: float, film: mf.CrossSection) -> bool:
+    """Whether the clamp and the pattern on its side either join or keep 0.5 mm apart (the
+    min_gap rule of the checks: growing by just under 0.25 mm merges no components)."""
+    union = patch_pattern(patch, L, film) + patch_clamp(patch, L, film)
+    if union.is_empty():
+        return True
+    grown = union.offset(FEATURE_PROBE_MM, mf.JoinType.Miter, 2.0)
+    return len(grown.decompose()) == len(union.decompose())
+
+
+def attach_clamps(codes: Codes, edges: Mapping[tuple[int, int], float]) -> Codes:
+    """``codes`` with the two-sided clamp ``edges[key]`` (mm) joined to each patch's pattern.
+
+    An edge that would leave a gap under 0.5 mm to the pattern on the same side (a bar just
+    outside the square) moves by the nearest step of :data:`CLAMP_FIT_STEP_MM` that clears it,
+    at most :data:`CLAMP_FIT_REACH_MM` and within [0.5 mm, L - 1 mm]; where none does, the patch
+    gets no clamp. Patches not in ``edges`` keep their pattern (and any clamp it has).
+    """
+    L = codes.patch_size_mm
+    film = film_section(codes)
+    top = L - PATTERN_CLEARANCE_MM
+    out: list[Patch] = []
+    for patch in codes.patches:
+        edge = edges.get(patch.key)
+        if edge is None:
+            out.append(patch)
+            continue
+        base = patch.pattern or Pattern()
+        steps = round(CLAMP_FIT_REACH_MM / CLAMP_FIT_STEP_MM)
+        trials = [edge + sign * k * CLAMP_FIT_STEP_MM for k in range(steps + 1) for sign in (-1, 1)]
+        chosen = replace(patch, pattern=with_clamp(base, None))
+        for e in trials:
+            if MIN_FEATURE_MM - 1e-9 <= e <= top + 1e-9:
+                trial = replace(patch, pattern=with_clamp(base, round(e, 3)))
+                if _clamp_clears(trial, L, film):
+                    chosen = trial
+                    break
+        out.append(chosen)
+    return codes.with_patches(out)
 
 
 def place_on_film(codes: Codes, keys: Iterable[tuple[int, int]] | None = None) -> Codes:
@@ -473,12 +544,15 @@ def layout_from_codes(codes: Codes) -> Layout:
         raise ShrinkfoldError("codes: the film outline is empty")
     resin: dict[str, list[ResinRegion]] = {"top": [], "bottom": []}
     for patch in sorted(codes.patches, key=lambda q: q.key):
-        if patch.pattern is None or patch.pattern.kind == "none":
+        if patch.pattern is None:
             continue
-        polys = polygons_of(patch_pattern(patch, L, film))
-        if polys:
-            side: Side = patch.pattern.side or "top"
-            resin[side].append(ResinRegion(patch.key, polys))
+        clamp = patch_clamp(patch, L, film)
+        drawn = patch_pattern(patch, L, film)
+        for side in ("bottom", "top"):
+            cs = clamp + drawn if side == (patch.pattern.side or "top") else clamp
+            polys = polygons_of(cs)
+            if polys:
+                resin[side].append(ResinRegion(patch.key, polys))
     t, r = codes.film.thickness_mm, codes.film.resin_thickness_mm
     return Layout(
         pieces=pieces,

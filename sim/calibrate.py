@@ -17,10 +17,11 @@ from shrinkfold.sim.fit import (
     results_table,
 )
 from shrinkfold.sim.stage import material_from_calibration
-from shrinkfold.sim.synthesize import DEFAULT_FAMILIES, SYNTH_ELEMENT_MM
+from shrinkfold.sim.synthesize import DEFAULT_FAMILIES, SYNTH_ELEMENT_MM, synthesize_clamp
 from shrinkfold.sim.synthesize import synthesize as synthesize_families
 
 from shrinkfold.calibration import Calibration, load_calibration, parse_calibration
+from shrinkfold.clamp import clamp_toml
 from shrinkfold.errors import ShrinkfoldError, atomic_write_text
 from shrinkfold.lookup import lookup_toml, toml_value
 
@@ -214,6 +215,10 @@ def calibrate(
             "simulator's error on its rows (sim/synthesize.py).\n# Regenerate: shrinkfold "
             "calibrate -o shrinkfold/data/calibration/default.toml --synthesize --max-evals 0\n\n"
             + lookup_toml(families)
+            + "\n# Metric control (docs/patterns.md): a centred square of resin on both sides, "
+            "edge_mm -> the coupon's\n# linear in-plane shrink, simulated with the [sim] "
+            "material above.\n"
+            + clamp_toml(synthesize_clamp(draft.measured_patch_mm, material, fine, progress))
         )
     fitted = parse_calibration(text, str(out))
     atomic_write_text(out, text)

@@ -106,6 +106,31 @@ class CouponSimulator:
         reading = read_patch(mesh, result.state.positions, center, self.L, 0.0, dual)
         return reading, result.converged
 
+    def simulate_clamp(self, edge_mm: float, material: Material) -> tuple[float, bool]:
+        """The linear in-plane shrink of one coupon with a two-sided clamp of ``edge_mm`` (0 =
+        bare) and no other resin: sqrt(folded / flat mid-surface area)."""
+        from shrinkfold.sim.output import mid_surface
+
+        from shrinkfold.codes import CLAMP_PARAM, FilmSettings
+
+        center = (self.L / 2, self.L / 2)
+        pattern = Pattern(params={CLAMP_PARAM: edge_mm} if edge_mm > 0 else {})
+        patch = Patch(0, 0, center, "dual_axis", 0.0, 0.1, "up", pattern=pattern)
+        codes = Codes(self.L, (patch,), film=FilmSettings(self.t, self.r))
+        mesh = build_mesh(layout_from_codes(codes), self.element_mm)
+        solver = ShapeMatchingSolver(build_model(mesh, material))
+        result = solver.solve(
+            State(mesh.vertices), max_iterations=self.max_iterations, tol=self.tol
+        )
+        used, tris = mid_surface(mesh)
+
+        def area(points: Array) -> float:
+            p = points[used][tris]
+            cross = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+            return 0.5 * float(np.linalg.norm(cross, axis=1).sum())
+
+        return math.sqrt(area(result.state.positions) / area(mesh.vertices)), result.converged
+
 
 def predict_rows(
     calibration: Calibration,

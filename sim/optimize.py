@@ -54,7 +54,7 @@ from shrinkfold.calibration import Calibration
 from shrinkfold.checks import Check
 from shrinkfold.codes import NO_PATTERN, Codes, Patch, pattern_json
 from shrinkfold.errors import ShrinkfoldError, atomic_write_bytes, atomic_write_text
-from shrinkfold.layout import layout_from_codes, place_on_film
+from shrinkfold.layout import attach_clamps, layout_from_codes, place_on_film
 
 Array = NDArray[np.float64]
 Key = tuple[int, int]
@@ -183,11 +183,15 @@ def codes_for(
             f"make one with shrinkfold calibrate --synthesize"
         )
     out = []
+    clamps: dict[Key, float] = {}
     for p in codes.patches:
         if p.key in psi:
+            edge = p.pattern.clamp_mm if p.pattern is not None else None
+            if edge:  # the metric control's clamp stays; refitted to the new pattern's gaps
+                clamps[p.key] = edge
             p = replace(p, pattern=calibration.lookup_pattern(p, psi[p.key], prefer)[0])
         out.append(p)
-    return place_on_film(codes.with_patches(out), psi.keys())
+    return attach_clamps(place_on_film(codes.with_patches(out), psi.keys()), clamps)
 
 
 def sensitivity(calibration: Calibration, patch: Patch, psi: float) -> float:

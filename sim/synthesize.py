@@ -20,6 +20,7 @@ import numpy as np
 from shrinkfold.sim.fit import CouponResult, CouponSimulator
 from shrinkfold.sim.model import Material
 
+from shrinkfold.clamp import ClampCurve, max_clamp_mm
 from shrinkfold.codes import parse_pattern
 from shrinkfold.layout import pattern_local
 from shrinkfold.lookup import Family, min_feature_mm, scale_lengths, with_field
@@ -28,6 +29,8 @@ from shrinkfold.rules import MIN_FEATURE_MM
 #: Element edge of the synthesis coupons, mm: the builds' default, so a part folds as its coupons
 #: did (the area coverage rule of sim/mesh.py resolves finer steps of the family parameters).
 SYNTH_ELEMENT_MM: Final = 0.5
+#: Clamp edges of the ``[clamp]`` table on the 10 mm reference patch (up to L - 1 mm), mm.
+CLAMP_EDGES_10MM: Final = (0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0)
 
 
 @dataclass(frozen=True)
@@ -183,3 +186,30 @@ def synthesize(
             )
         )
     return families
+
+
+def synthesize_clamp(
+    patch_size_mm: float,
+    material: Material,
+    simulator: CouponSimulator,
+    progress: Callable[[str], None],
+) -> ClampCurve:
+    """The ``[clamp]`` table: one bare coupon and one per clamp edge, each folded with
+    ``material`` and read as its linear in-plane shrink (:meth:`CouponSimulator.simulate_clamp`).
+    A sample that does not shrink less than the one before is left out (the table must rise)."""
+    scale = patch_size_mm / 10.0
+    edges: list[float] = []
+    ratios: list[float] = []
+    for edge in (round(e * scale, 4) for e in CLAMP_EDGES_10MM):
+        if edge > max_clamp_mm(patch_size_mm) + 1e-9 or 0 < edge < MIN_FEATURE_MM:
+            continue
+        ratio, converged = simulator.simulate_clamp(edge, material)
+        progress(
+            f"synthesize clamp {edge:g} mm: in-plane shrink {ratio:.5f}"
+            f"{'' if converged else ' (not converged)'}"
+        )
+        if ratios and ratio <= ratios[-1]:
+            continue
+        edges.append(edge)
+        ratios.append(ratio)
+    return ClampCurve(patch_size_mm, tuple(edges), tuple(ratios))

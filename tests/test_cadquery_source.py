@@ -27,9 +27,10 @@ def test_cadquery_cap_builds_end_to_end_with_a_set_parameter(
     assert len(patches) > 9 and codes["patch_size_mm"] == 10.0
     assert any(p["clipped"] for p in patches) and not all(p["clipped"] for p in patches)
     assert {(p["type"], p["orientation"]) for p in patches} == {("dual_axis", "up")}
-    # a 30 mm rim 5 mm deep: sphere radius 25 mm, flatter than the bowl's 20.73 mm (phi ~0.112)
+    # a 30 mm rim 5 mm deep: sphere radius 25 mm, flatter than the bowl's 20.73 mm (phi ~0.112;
+    # read on the target over L R g, g the clamps' gain, docs/surface.md)
     phis = [p["phi"] for p in patches]
-    assert min(phis) > 0.07 and max(phis) < 0.107
+    assert min(phis) > 0.07 and max(phis) < 0.11
     for body in ("film", "resin_bottom"):
         assert (out / f"{body}.stl").is_file()
     assert json.loads((out / "provenance.json").read_text())["source"] == str(CAP)

@@ -2,7 +2,8 @@
 
 Each patch is a square; a solid line is its folding axis (two for dual-axis); phi is written
 inside; an arrow tells up or down, a horizontal double arrow flat. Resin is drawn underneath
-(yellow on top, orange on the bottom) so the map also shows the pattern.
+(yellow on top, orange on the bottom) so the map also shows the pattern; a two-sided clamp
+(metric control, docs/patterns.md) is drawn green over both.
 
 One list of drawing primitives feeds both renderers, so the SVG and the PNG cannot disagree.
 """
@@ -19,7 +20,7 @@ from PIL import Image, ImageDraw, ImageFont
 
 from shrinkfold.codes import Codes, Patch
 from shrinkfold.errors import atomic_write_bytes, atomic_write_text
-from shrinkfold.layout import Layout
+from shrinkfold.layout import Layout, film_section, patch_clamp, polygons_of
 
 Color = tuple[int, int, int]
 Pt = tuple[float, float]
@@ -28,6 +29,7 @@ FILM: Color = (226, 228, 232)
 GRID: Color = (110, 110, 120)
 TOP: Color = (242, 200, 40)
 BOTTOM: Color = (235, 140, 30)
+CLAMP: Color = (70, 165, 95)
 INK: Color = (20, 20, 30)
 UP: Color = (30, 90, 200)
 DOWN: Color = (200, 40, 40)
@@ -137,6 +139,11 @@ def scene(
                 items.append(Poly(tuple(map(tuple, poly.outer)), color))
                 for hole in poly.holes:
                     items.append(Poly(tuple(map(tuple, hole)), FILM))
+    clamped = [p for p in codes.patches if p.pattern is not None and p.pattern.clamp_mm]
+    film = film_section(codes) if clamped else None
+    for p in clamped:
+        for poly in polygons_of(patch_clamp(p, L, film)):
+            items.append(Poly(tuple(map(tuple, poly.outer)), CLAMP))
     for p in codes.patches:
         cx, cy = p.center_mm
         h = L / 2
@@ -158,6 +165,11 @@ def scene(
     items.append(Text((x0 + 33.5, ly + 1.0), "down (resin on top)", 2.2, INK))
     items += _arrow((x0 + 60, ly), (x0 + 64, ly), FLAT, 0.3, True)
     items.append(Text((x0 + 65.5, ly + 1.0), "flat", 2.2, INK))
+    if clamped:
+        cy = ly + 4.0
+        box = ((x0 + 1, cy - 1), (x0 + 3, cy - 1), (x0 + 3, cy + 1), (x0 + 1, cy + 1))
+        items.append(Poly(box, CLAMP))
+        items.append(Text((x0 + 3.5, cy + 1.0), "clamp (resin on both sides)", 2.2, INK))
     return items, (x0, y0, max(x1, x0 + 75.0), y1)
 
 

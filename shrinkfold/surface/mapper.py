@@ -30,6 +30,7 @@ from shrinkfold.surface import state
 from shrinkfold.surface.flatten import Flattening, flatten
 from shrinkfold.surface.measure import PatchReading, Sampler, read_patch
 from shrinkfold.surface.mesh import TriSurface, vertex_areas, vertex_normals
+from shrinkfold.surface.metric import MetricPlan, patch_clamps, plan_metric
 
 
 @dataclass(frozen=True)
@@ -56,6 +57,9 @@ class SurfaceMap:
         readings: per patch (row, col) what the rule read.
         saddles: patches coded by their dominant axis only.
         seconds: time from the validated surface to the codes.
+        metric: the metric-control plan (:mod:`.metric`), None when off or no clamp table.
+        gain: g, the cut film's extra factor (cut = flat / (R g)); 1 without clamps.
+        clamps: the two-sided clamp edge (mm) of each patch that has one.
     """
 
     name: str
@@ -68,6 +72,9 @@ class SurfaceMap:
     readings: dict[tuple[int, int], PatchReading] = field(default_factory=dict)
     saddles: list[SaddleNote] = field(default_factory=list)
     seconds: float = 0.0
+    metric: MetricPlan | None = None
+    gain: float = 1.0
+    clamps: dict[tuple[int, int], float] = field(default_factory=dict)
 
 
 def current() -> SurfaceMap | None:
@@ -122,6 +129,7 @@ def map_surface(
     calibration: Calibration | None = None,
     record: bool = True,
     units: str | None = None,
+    metric: bool | None = None,
 ) -> SurfaceMap:
     """Map a (raw) target surface in mm to codes.
 
@@ -133,6 +141,9 @@ def map_surface(
         calibration: unscaled calibration (default: the shipped one).
         record: remember the result as the current build's mapping.
         units: the units the file was read in (for the "is the file in metres?" hint).
+        metric: clamp the patches a doubly curved target needs to shrink less (:mod:`.metric`;
+            needs the calibration's ``[clamp]`` table); None: as the build says
+            (``--no-clamps`` turns it off).
 
     Raises:
         ShrinkfoldError: invalid surface, flattening beyond tolerance, patch larger than the
@@ -149,12 +160,33 @@ def map_surface(
     V, F = surface.vertices, surface.faces
     w = vertex_areas(V, F)
     center = (V[:, :2] * w[:, None]).sum(0) / w.sum()
-    cut_uv = center + (flat.uv - center) / R
-    piece = _outline(cut_uv, boundary_loop(F))
-    sampler = Sampler(flat.uv, V, F, vertex_normals(V, F), center, R)
-    codes, readings, saddles = _codes(
-        surface.source, sampler, piece, patch_size_mm, film, calibration, R
-    )
+    plan = None
+    if metric is None:
+        metric = state.clamps()
+    if metric and calibration.clamp is not None:
+        plan = plan_metric(V, F, flat.uv, calibration.clamp.for_patch_size(patch_size_mm))
+    clamps: dict[tuple[int, int], float] = {}
+    # with metric control the cut is scaled by 1 / (R g): tried first, kept if any patch is
+    # clamped (else the plain 1 / R layout, unchanged for developable targets)
+    for gain in ([plan.gain] if plan is not None and plan.gain > 1 else []) + [1.0]:
+        cut_uv = center + (flat.uv - center) / (R * gain)
+        piece = _outline(cut_uv, boundary_loop(F))
+        sampler = Sampler(flat.uv, V, F, vertex_normals(V, F), center, R * gain)
+        codes, readings, saddles = _codes(
+            surface.source, sampler, piece, patch_size_mm, film, calibration, R
+        )
+        if gain == 1.0:
+            break
+        assert plan is not None and calibration.clamp is not None
+        clamps = patch_clamps(
+            plan,
+            codes.patches,
+            patch_size_mm,
+            cut_uv[F].mean(axis=1),
+            calibration.clamp.for_patch_size(patch_size_mm),
+        )
+        if clamps:
+            break
     result = SurfaceMap(
         name=name,
         codes=codes,
@@ -166,10 +198,18 @@ def map_surface(
         readings=readings,
         saddles=saddles,
         seconds=time.monotonic() - started,
+        metric=plan,
+        gain=_kept_gain(clamps, plan),
+        clamps=clamps,
     )
     if record:
         state.record(result)
     return result
+
+
+def _kept_gain(clamps: dict[tuple[int, int], float], plan: MetricPlan | None) -> float:
+    """The gain the kept layout used: the plan's when it clamped a patch, else 1."""
+    return plan.gain if clamps and plan is not None else 1.0
 
 
 def _read_all(

@@ -19,15 +19,17 @@ class _BuildState:
     mapping: Any = None
     calibration: str | None = None
     units: str = "mm"
+    clamps: bool = True
 
 
 _NO_BUILD = _BuildState()  # frozen, so safe to share as the default
 _STATE: ContextVar[_BuildState] = ContextVar("shrinkfold_build_state", default=_NO_BUILD)
 
 
-def begin(calibration: str | None = None, units: str = "mm") -> None:
-    """Start a new source: forget the previous mapping; remember the build's calibration/units."""
-    _STATE.set(_BuildState(calibration=calibration, units=units))
+def begin(calibration: str | None = None, units: str = "mm", clamps: bool = True) -> None:
+    """Start a new source: forget the previous mapping; remember the build's calibration, units
+    and whether metric control may clamp patches (``--no-clamps``)."""
+    _STATE.set(_BuildState(calibration=calibration, units=units, clamps=clamps))
 
 
 def record(mapping: Any) -> None:
@@ -48,3 +50,8 @@ def calibration_spec() -> str | None:
 def units() -> str:
     """The ``--units`` of the current build."""
     return _STATE.get().units
+
+
+def clamps() -> bool:
+    """Whether the current build lets metric control clamp patches."""
+    return _STATE.get().clamps

@@ -18,8 +18,7 @@ from shrinkfold.sim.optimize import (
     tunable,
 )
 
-from shrinkfold.build import BuildOptions, load_source, resolve_calibration
-from shrinkfold.calibration import assign_patterns
+from shrinkfold.build import BuildOptions, load_source, resolve_calibration, resolve_patterns
 from shrinkfold.codes import Codes
 from shrinkfold.layout import layout_from_codes
 from shrinkfold.surface.mapper import current
@@ -33,7 +32,7 @@ def small_bowl() -> tuple[Codes, object, tuple[np.ndarray, np.ndarray]]:
     _, codes = load_source(ROOT / "designs" / "bowl.py", BuildOptions(assignments=SMALL_BOWL))
     mapping = current()
     calibration, _ = resolve_calibration(codes, None)
-    codes = assign_patterns(codes, calibration)
+    codes = resolve_patterns(codes, calibration, "small bowl")  # as a build: clamps included
     return codes, calibration, (mapping.surface.vertices, mapping.surface.faces)
 
 

@@ -133,6 +133,7 @@ def test_rotation_in_plane_rotates_every_axis(angle: float) -> None:
 def test_shrink_compensation_scales_the_cut_film_by_one_over_r() -> None:
     m = _map(cap())
     w = np.ptp(m.cut_uv, axis=0)
-    assert np.allclose(w, np.ptp(m.flat.uv, axis=0) / R, rtol=1e-9)
+    # metric control's gain g (tests/surface/test_metric.py) is 1 unless a patch is clamped
+    assert np.allclose(w, np.ptp(m.flat.uv, axis=0) / (R * m.gain), rtol=1e-9)
     # the flat image sits on the target's xy projection
     assert m.flat.rms_to_projection_mm < 1.0
