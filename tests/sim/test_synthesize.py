@@ -46,6 +46,11 @@ def test_shipped_lookup_is_regenerated_by_one_command(cli, tmp_path: Path) -> No
         for a, b in zip(made[ptype], shipped[ptype], strict=True):
             assert a["values"] == b["values"] and a["pattern"] == b["pattern"]
             assert a["phi"] == pytest.approx(b["phi"], abs=2e-3)
+    # and the metric control's clamp table (docs/patterns.md)
+    shipped_clamp = tomllib.loads((SHIPPED_DIR / "default.toml").read_text())["clamp"]
+    made_clamp = tomllib.loads(out.read_text())["clamp"]
+    assert made_clamp["edge_mm"] == shipped_clamp["edge_mm"]
+    assert made_clamp["shrink"] == pytest.approx(shipped_clamp["shrink"], abs=1e-4)
     # every member prints: all features and gaps >= 0.5 mm
     for fams in load_calibration().lookup.families.values():  # type: ignore[union-attr]
         for fam in fams:

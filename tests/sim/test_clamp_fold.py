@@ -1,0 +1,46 @@
+"""Metric control in the simulator: a clamp keeps the film's length, and clamps make a dome."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from shrinkfold.sim.fit import CouponSimulator
+from shrinkfold.sim.stage import material_from_calibration
+
+from shrinkfold.calibration import load_calibration
+from tests.conftest import ROOT
+
+
+def test_a_clamp_keeps_the_coupon_near_its_length() -> None:
+    cal = load_calibration()
+    material = material_from_calibration(cal)
+    sim = CouponSimulator(10.0, cal.film_thickness_mm, cal.resin_thickness_mm, 0.5)
+    bare, ok_bare = sim.simulate_clamp(0.0, material)
+    half, ok_half = sim.simulate_clamp(5.0, material)
+    most, ok_most = sim.simulate_clamp(9.0, material)
+    assert ok_bare and ok_half and ok_most
+    # bare film shrinks by R; coated on both faces the film keeps most of its length, and a
+    # clamp of a quarter of the area moves the patch about a quarter of the way
+    assert bare == pytest.approx(material.shrink_ratio, abs=1e-3)
+    assert most - bare > 0.025
+    assert 0.15 < (half - bare) / (most - bare) < 0.45
+
+
+def test_clamps_fold_the_bowl_closer(cli, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    figures = {}
+    for flag in ("", "--no-clamps"):
+        out = tmp_path / (flag or "clamps")
+        args = ["build", ROOT / "designs" / "bowl.py", "-o", out, "--skip", "masks,report"]
+        run = cli(*args, *([flag] if flag else []), sim=True)
+        assert run.returncode == 0, run.stderr
+        metrics = json.loads((out / "metrics.json").read_text())
+        assert metrics["converged"]
+        codes = json.loads((out / "codes.json").read_text())
+        clamped = [p for p in codes["patches"] if "clamp_mm" in p["pattern"].get("params", {})]
+        assert bool(clamped) == (not flag)
+        figures[flag] = metrics["hausdorff_mm"]
+    # measured: max 5.09 -> 3.03 mm, mean 1.48 -> 0.89 mm (docs/patterns.md)
+    assert figures[""]["max"] < 0.75 * figures["--no-clamps"]["max"]
+    assert figures[""]["mean"] < 0.75 * figures["--no-clamps"]["mean"]
