@@ -428,13 +428,21 @@ CLAMP_FIT_REACH_MM: Final = 3.0
 
 
 def _clamp_clears(patch: Patch, L: float, film: mf.CrossSection) -> bool:
-    """Whether the clamp and the pattern on its side either join or keep 0.5 mm apart (the
-    min_gap rule of the checks: growing by just under 0.25 mm merges no components)."""
+    """Whether the clamp and the pattern on its side keep the checks' 0.5 mm rules: growing
+    by just under 0.25 mm merges no components (gaps), shrinking by as much splits none and
+    removes none (a feature that touches the square's edge by a narrow neck)."""
     union = patch_pattern(patch, L, film) + patch_clamp(patch, L, film)
     if union.is_empty():
         return True
+    parts = union.decompose()
     grown = union.offset(FEATURE_PROBE_MM, mf.JoinType.Miter, 2.0)
-    return len(grown.decompose()) == len(union.decompose())
+    if len(grown.decompose()) != len(parts):
+        return False
+    for part in parts:
+        shrunk = part.offset(-FEATURE_PROBE_MM, mf.JoinType.Miter, 2.0)
+        if shrunk.is_empty() or len(shrunk.decompose()) != 1:
+            return False
+    return True
 
 
 def attach_clamps(codes: Codes, edges: Mapping[tuple[int, int], float]) -> Codes:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -120,3 +122,19 @@ def test_the_shipped_calibration_has_a_rising_clamp_table() -> None:
     # the bare coupon shrinks by the fitted R; a 9 mm clamp keeps most of its length
     assert curve.bare == pytest.approx(load_calibration().sim["shrink_ratio"], abs=2e-3)
     assert curve.most > curve.bare + 0.02
+
+
+def test_attach_clamps_moves_an_edge_off_a_narrow_neck() -> None:
+    from shrinkfold.checks import check_feature_geometry
+    from shrinkfold.layout import attach_clamps
+
+    # 1 mm islands at -3, 0, 3 mm: a 5.2 mm clamp overlaps the corner islands by 0.1 x 0.1 mm,
+    # a neck no mask can print; the nearest edge that clears it is 6 mm (0.5 mm contacts)
+    dots = Pattern("dots", "bottom", 1.0, params={"pitch_mm": 3.0, "count": 3})
+    codes = Codes(L, (Patch(0, 0, (5.0, 5.0), "dual_axis", 0.0, 0.1, "up", pattern=dots),))
+    naive = codes.with_patches([replace(codes.patches[0], pattern=with_clamp(dots, 5.2))])
+    assert not all(c.ok for c in check_feature_geometry(layout_from_codes(naive)))
+    fitted = attach_clamps(codes, {(0, 0): 5.2})
+    pattern = fitted.patches[0].pattern
+    assert pattern is not None and pattern.clamp_mm == pytest.approx(6.0, abs=0.101)
+    assert all(c.ok for c in check_feature_geometry(layout_from_codes(fitted)))
