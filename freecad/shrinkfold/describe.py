@@ -20,9 +20,12 @@ def pattern_text(pattern: Mapping[str, Any] | None) -> str:
     if not pattern:
         return "-"
     kind = str(pattern.get("kind", "-"))
-    if kind == "none":
-        return "none"
     params = pattern.get("params") or {}
+    clamp = params.get("clamp_mm")
+    # metric control's two-sided square (docs/patterns.md)
+    clamp_text = f"clamp {_mm(clamp)} both sides" if clamp else ""
+    if kind == "none":
+        return f"none, {clamp_text}" if clamp_text else "none"
     width = pattern.get("bar_width_mm")
     parts: list[str] = []
     if kind == "bars":
@@ -42,5 +45,7 @@ def pattern_text(pattern: Mapping[str, Any] | None) -> str:
     offset = params.get("offset_mm")
     if offset:  # moved onto the film the outline keeps (place_on_film)
         parts.append(f"moved {_mm(offset[0])} along the axis, {_mm(offset[1])} across")
+    if clamp_text:
+        parts.append(clamp_text)
     detail = f": {', '.join(parts)}" if parts else ""
     return f"{kind} ({pattern.get('side', '-')}){detail}"

@@ -43,3 +43,6 @@ def test_pattern_text_names_every_family_and_its_parameters() -> None:
     assert text(moved) == (
         "bars (bottom): 1 x 0.5 mm, 5.6 mm long, moved 1.5 mm along the axis, -0.25 mm across"
     )
+    clamped = {"kind": "cross", "side": "bottom", "bar_width_mm": 0.5, "params": {"clamp_mm": 6.4}}
+    assert text(clamped) == "cross (bottom): arms 0.5 mm wide, clamp 6.4 mm both sides"
+    assert text({"kind": "none", "params": {"clamp_mm": 4}}) == "none, clamp 4 mm both sides"
