@@ -13,14 +13,21 @@ import platform
 import sys
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from importlib import metadata
 from pathlib import Path
 from typing import Any, Final
 
 from shrinkfold.calibration import Calibration, assign_patterns, load_calibration
 from shrinkfold.checks import Check, first_failure, layout_checks, summary
-from shrinkfold.codes import Codes, codes_to_json, parse_codes, read_codes, write_codes
+from shrinkfold.codes import (
+    Codes,
+    codes_to_json,
+    parse_codes,
+    read_codes,
+    with_clamp,
+    write_codes,
+)
 from shrinkfold.design import run_design_script
 from shrinkfold.errors import ShrinkfoldError, atomic_directory, atomic_write_text
 from shrinkfold.layout import (
@@ -308,7 +315,9 @@ def provenance(source: Path, options: BuildOptions, calibration: Calibration) ->
 
 def resolve_patterns(codes: Codes, calibration: Calibration, source: str) -> Codes:
     """Every missing pattern chosen from phi (the calibration's lookup), and those of clipped
-    patches moved onto the film the outline keeps; explicit patterns stay as written."""
+    patches moved onto the film the outline keeps; explicit patterns stay as written. For a
+    surface source, the metric control's two-sided clamps (docs/patterns.md) join the chosen
+    patterns."""
     from shrinkfold.surface.mapper import current
 
     chosen = [p.key for p in codes.patches if p.pattern is None]
@@ -318,6 +327,41 @@ def resolve_patterns(codes: Codes, calibration: Calibration, source: str) -> Cod
         return codes
     # metric control's clamps (surface sources only) join the patterns the lookup chose
     return attach_clamps(codes, {k: e for k, e in mapping.clamps.items() if k in chosen})
+
+
+def clamp_checks(codes: Codes) -> list[Check]:
+    """A warning for every clamp the surface mapping asked for and the codes do not carry (a
+    pattern given by hand, or no edge that keeps the 0.5 mm rules): the cut film is scaled for
+    the clamps (1 / (R g)), so such a patch shrinks more than the layout assumes."""
+    from shrinkfold.surface.mapper import current
+
+    mapping = current()
+    if mapping is None or not mapping.clamps:
+        return []
+    have = {p.key for p in codes.patches if p.pattern is not None and p.pattern.clamp_mm}
+    missing = sorted(set(mapping.clamps) - have)
+    if not missing:
+        return [Check("clamps", True, f"{len(have)} patches carry the clamp metric control chose")]
+    return [
+        Check(
+            "clamps",
+            False,
+            f"metric control asked for a {mapping.clamps[k]:g} mm clamp here and the pattern has "
+            f"none; the cut film is scaled for it (g {mapping.gain:.4f}), so this patch will "
+            f"shrink about {100 * (mapping.gain - 1):.1f} % more than the layout assumes",
+            k,
+            severity="warning",
+        )
+        for k in missing
+    ]
+
+
+def strip_clamps(codes: Codes) -> Codes:
+    """``codes`` without any two-sided clamp (``--no-clamps`` on a codes file)."""
+    return codes.with_patches(
+        replace(p, pattern=with_clamp(p.pattern, None)) if p.pattern is not None else p
+        for p in codes.patches
+    )
 
 
 def build(source: Path | str, options: BuildOptions, progress: Progress = _quiet) -> BuildResult:
@@ -345,6 +389,8 @@ def build(source: Path | str, options: BuildOptions, progress: Progress = _quiet
     out = Path(options.out) if options.out else Path("build") / name
     calibration, checks = resolve_calibration(codes, options.calibration)
     codes = resolve_patterns(codes, calibration, str(source))
+    if not options.clamps:
+        codes = strip_clamps(codes)
     optimized = None
     if options.optimize:
         codes, optimized = _optimize(source, codes, calibration, options, progress)
@@ -358,6 +404,7 @@ def build(source: Path | str, options: BuildOptions, progress: Progress = _quiet
     from shrinkfold.surface.outputs import surface_checks
 
     checks += surface_checks()  # flattening figures, saddle warnings (surface targets only)
+    checks += clamp_checks(codes)
 
     progress("CAD: film and resin bodies (build123d)")
     from shrinkfold.cad.manifold_check import manifold_checks

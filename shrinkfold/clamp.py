@@ -62,9 +62,17 @@ class ClampCurve:
         return MIN_FEATURE_MM if abs(smallest - ratio) < abs(self.bare - ratio) else 0.0
 
     def for_patch_size(self, patch_size_mm: float) -> ClampCurve:
-        """The same coverage fractions on patches of another size (edges x L'/L)."""
+        """The same coverage fractions on patches of another size (edges x L'/L), cut at the
+        largest printable clamp there, L' - 1 mm (its ratio interpolated)."""
         scale = patch_size_mm / self.patch_size_mm
-        return ClampCurve(patch_size_mm, tuple(e * scale for e in self.edges_mm), self.shrink)
+        edges = [e * scale for e in self.edges_mm]
+        top = max_clamp_mm(patch_size_mm)
+        keep = [(e, r) for e, r in zip(edges, self.shrink, strict=True) if e < top - 1e-9]
+        if edges[-1] > top + 1e-9:
+            keep.append((top, float(np.interp(top, edges, self.shrink))))
+        else:
+            keep.append((edges[-1], self.shrink[-1]))
+        return ClampCurve(patch_size_mm, tuple(e for e, _ in keep), tuple(r for _, r in keep))
 
 
 def max_clamp_mm(patch_size_mm: float) -> float:

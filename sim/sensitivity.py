@@ -25,7 +25,7 @@ from shrinkfold.sim.mesh import RESIN_BOTTOM, RESIN_TOP, HexMesh, covered_share
 from shrinkfold.sim.solver import ShapeMatchingSolver
 
 from shrinkfold.codes import Codes, Patch
-from shrinkfold.layout import film_section, patch_pattern, polygons_of
+from shrinkfold.layout import film_section, patch_clamp, patch_pattern, polygons_of
 
 Array = NDArray[np.float64]
 Key = tuple[int, int]
@@ -45,12 +45,14 @@ def _signature(patch: Patch) -> tuple[object, ...]:
     p = patch.pattern
     if p is None:
         return ()
-    return (p.kind, p.side, p.count, p.dashes is None, tuple(sorted(p.params)))
+    # the clamp's edge too: attach_clamps may move it between psi and psi + step
+    return (p.kind, p.side, p.count, p.dashes is None, tuple(sorted(p.params)), p.clamp_mm)
 
 
 def patch_shares(mesh: HexMesh, codes: Codes, key: Key) -> tuple[NDArray[np.int64], Array]:
     """(elements, share): the resin elements of patch ``key``'s side in its square and the
-    share of each one's cell the patch's (clipped) pattern covers."""
+    share of each one's cell the patch's (clipped) pattern covers, its two-sided clamp
+    included (on this side the mesh's fill is their union)."""
     patch = codes.patch(*key)
     L = codes.patch_size_mm
     if patch.pattern is None or patch.pattern.kind == "none":
@@ -67,7 +69,8 @@ def patch_shares(mesh: HexMesh, codes: Codes, key: Key) -> tuple[NDArray[np.int6
     elements = np.flatnonzero(inside)
     if not len(elements):
         return elements, np.zeros(0)
-    polygons = polygons_of(patch_pattern(patch, L, film_section(codes)))
+    film = film_section(codes)
+    polygons = polygons_of(patch_pattern(patch, L, film) + patch_clamp(patch, L, film))
     cols = mesh.column[elements]
     ix = np.unique(cols[:, 0])
     iy = np.unique(cols[:, 1])

@@ -4,7 +4,8 @@
 2. flatten it (:mod:`.flatten`): an isometric-as-possible image ``uv`` at the target's size,
    rigidly aligned with the target's xy projection;
 3. shrink compensation: the film shrinks by R when heated, so the **cut film** is the flat image
-   scaled by 1/R about ``c``, the area-weighted centroid of the target's xy projection
+   scaled by 1/R (1/(R g) with metric control's clamps, :mod:`.metric`) about ``c``, the
+   area-weighted centroid of the target's xy projection
    (``cut = c + (uv - c) / R``). Everything downstream (outline, patch grid, L, layout) is in
    cut-film coordinates; only the scale about ``c`` separates them from the target's projection.
    R is ``film.shrink_ratio`` when the design or codes set it, else the calibration's.
@@ -172,9 +173,14 @@ def map_surface(
         cut_uv = center + (flat.uv - center) / (R * gain)
         piece = _outline(cut_uv, boundary_loop(F))
         sampler = Sampler(flat.uv, V, F, vertex_normals(V, F), center, R * gain)
-        codes, readings, saddles = _codes(
-            surface.source, sampler, piece, patch_size_mm, film, calibration, R
-        )
+        try:
+            codes, readings, saddles = _codes(
+                surface.source, sampler, piece, patch_size_mm, film, calibration, R
+            )
+        except ShrinkfoldError:
+            if gain == 1.0:
+                raise
+            continue  # e.g. a phi beyond the calibration read over L R g: the plain layout
         if gain == 1.0:
             break
         assert plan is not None and calibration.clamp is not None
@@ -198,7 +204,7 @@ def map_surface(
         readings=readings,
         saddles=saddles,
         seconds=time.monotonic() - started,
-        metric=plan,
+        metric=plan if clamps else None,
         gain=_kept_gain(clamps, plan),
         clamps=clamps,
     )

@@ -39,7 +39,7 @@ MIN_DUAL_SHARE = 0.75
 MIN_PATCHES_ACROSS = 3
 #: The patch types a clamp may go on. A clamp coats both faces, so the film under it cannot
 #: bend: on a one-axis patch (a cylinder, or a saddle coded by its dominant axis) it would take
-#: the area its bars bend with, and the flower's petals fold 4x worse with clamps.
+#: the area its bars bend with (the flower's petals folded 3.2x worse with clamps).
 CLAMPED_TYPES = ("dual_axis", "flat")
 
 

@@ -112,7 +112,8 @@ def surface_checks(m: SurfaceMap | None = None) -> list[Check]:
             "flattening",
             True,
             f"{m.flat.distortion.describe()}; rigid fit to the xy projection RMS "
-            f"{m.flat.rms_to_projection_mm:.2f} mm; cut film = flat / R, R {m.shrink_ratio:.4f}"
+            f"{m.flat.rms_to_projection_mm:.2f} mm; cut film = flat / (R g), "
+            f"R {m.shrink_ratio:.4f}, g {m.gain:.4f} ({len(m.clamps)} clamped patches)"
             f" (stretch within max {100 * _max_stretch():g} %: {100 * d['stretch_max']:.2f} %)",
         )
     ]

@@ -113,6 +113,10 @@ def test_edge_for_rounds_below_the_smallest_clamp_and_caps_at_the_largest() -> N
     assert CURVE.edge_for(CURVE.bare + 0.6 * (tiny - CURVE.bare)) == 0.5
     assert CURVE.edge_for(1.0) == 9.0
     assert CURVE.for_patch_size(20.0).edges_mm[-1] == 18.0
+    # on 6 mm patches the 9 mm clamp scales to 5.4 mm, more than L - 1 = 5 mm: cut there
+    small = CURVE.for_patch_size(6.0)
+    assert small.edges_mm[-1] == pytest.approx(5.0)
+    assert small.most == pytest.approx(CURVE.shrink_for(5.0 / 0.6), abs=1e-12)
 
 
 def test_the_shipped_calibration_has_a_rising_clamp_table() -> None:
@@ -138,3 +142,17 @@ def test_attach_clamps_moves_an_edge_off_a_narrow_neck() -> None:
     pattern = fitted.patches[0].pattern
     assert pattern is not None and pattern.clamp_mm == pytest.approx(6.0, abs=0.101)
     assert all(c.ok for c in check_feature_geometry(layout_from_codes(fitted)))
+
+
+def test_no_clamps_strips_them_from_a_codes_file(cli, tmp_path) -> None:  # type: ignore[no-untyped-def]
+    import json
+
+    source = tmp_path / "clamped.json"
+    clamped = _one(with_clamp(Pattern("bars", "bottom", 1.0), 4.0))
+    source.write_text(json.dumps(codes_to_json(clamped)))
+    for flag, expected in (([], 4.0), (["--no-clamps"], None)):
+        out = tmp_path / f"out{len(flag)}"
+        run = cli("build", source, "-o", out, "--skip", "sim,masks,report", *flag)
+        assert run.returncode == 0, run.stderr
+        written = json.loads((out / "codes.json").read_text())["patches"][0]["pattern"]
+        assert written.get("params", {}).get("clamp_mm") == expected

@@ -32,7 +32,8 @@ def small_bowl() -> tuple[Codes, object, tuple[np.ndarray, np.ndarray]]:
     _, codes = load_source(ROOT / "designs" / "bowl.py", BuildOptions(assignments=SMALL_BOWL))
     mapping = current()
     calibration, _ = resolve_calibration(codes, None)
-    codes = resolve_patterns(codes, calibration, "small bowl")  # as a build: clamps included
+    # as a build resolves it (2 x 2 patches: too small for clamps, docs/patterns.md)
+    codes = resolve_patterns(codes, calibration, "small bowl")
     return codes, calibration, (mapping.surface.vertices, mapping.surface.faces)
 
 
@@ -45,6 +46,18 @@ def test_requested_phi_changes_the_pattern(small_bowl) -> None:  # type: ignore[
         if a.key in keys:
             assert a.pattern != b.pattern
             assert a.phi == b.phi  # the designed phi stays what the surface asks
+
+
+def test_requested_phi_keeps_the_clamps() -> None:
+    _, codes = load_source(ROOT / "designs" / "bowl.py", BuildOptions())
+    calibration, _ = resolve_calibration(codes, None)
+    codes = resolve_patterns(codes, calibration, "bowl")
+    edges = {p.key: p.pattern.clamp_mm for p in codes.patches if p.pattern and p.pattern.clamp_mm}
+    assert len(edges) == len(codes.patches)  # the 3 x 3 bowl: every patch clamped
+    moved = codes_for(codes, calibration, {k: 0.15 for k in edges})
+    for p in moved.patches:
+        assert p.pattern is not None and p.pattern.clamp_mm is not None
+        assert abs(p.pattern.clamp_mm - edges[p.key]) <= 3.0  # refitted, never dropped
 
 
 def test_target_diameter_is_the_largest_extent_from_above() -> None:
