@@ -113,7 +113,8 @@ def build_with_overrides(design: Path, out: Path, overrides: Path, options: list
 
     groups = _split_options(options)
     base = out.parent / "base"
-    first = [g for g in groups if g[0] in (*SCRIPT_ONLY, "--calibration")]
+    # the mapping options: the clamps are chosen when the design is mapped
+    first = [g for g in groups if g[0] in (*SCRIPT_ONLY, "--calibration", "--no-clamps")]
     code = shrinkfold_main(
         ["build", str(design), "-o", str(base), "--quiet", "--skip", "sim,masks,report"]
         + ["--allow-failed-checks"]
