@@ -335,13 +335,17 @@ def patch_pattern(
         pattern_local(patch.pattern, patch_size_mm, patch.axis_deg), patch.center_mm, patch.axis_deg
     )
     cs = mf.CrossSection([np.ascontiguousarray(r) for r in rings], mf.FillRule.NonZero)
-    cs = cs ^ square(patch.center_mm, patch_size_mm)
-    if clip is not None:
-        unclipped = cs
-        cs = cs ^ clip
-        if abs(cs.area() - unclipped.area()) > AREA_EPS_MM2 and _has_sliver(cs):
-            cs = _drop_slivers(cs)
-    return cs
+    return _clip_to_film(cs ^ square(patch.center_mm, patch_size_mm), clip)
+
+
+def _clip_to_film(cs: mf.CrossSection, clip: mf.CrossSection | None) -> mf.CrossSection:
+    """``cs`` clipped to ``clip`` (None: as it is), the slivers the clip makes dropped."""
+    if clip is None:
+        return cs
+    clipped = cs ^ clip
+    if abs(clipped.area() - cs.area()) > AREA_EPS_MM2 and _has_sliver(clipped):
+        clipped = _drop_slivers(clipped)
+    return clipped
 
 
 def patch_clamp(
@@ -355,13 +359,7 @@ def patch_clamp(
         return mf.CrossSection()
     h = edge / 2
     ring = frame_to_world([_rect(-h, h, -h, h)], patch.center_mm, patch.axis_deg)[0]
-    cs = mf.CrossSection([np.ascontiguousarray(ring)], mf.FillRule.NonZero)
-    if clip is not None:
-        unclipped = cs
-        cs = cs ^ clip
-        if abs(cs.area() - unclipped.area()) > AREA_EPS_MM2 and _has_sliver(cs):
-            cs = _drop_slivers(cs)
-    return cs
+    return _clip_to_film(mf.CrossSection([np.ascontiguousarray(ring)], mf.FillRule.NonZero), clip)
 
 
 def _has_sliver(cs: mf.CrossSection) -> bool:
