@@ -462,7 +462,9 @@ def attach_clamps(codes: Codes, edges: Mapping[tuple[int, int], float]) -> Codes
             continue
         base = patch.pattern or Pattern()
         steps = round(CLAMP_FIT_REACH_MM / CLAMP_FIT_STEP_MM)
-        trials = [edge + sign * k * CLAMP_FIT_STEP_MM for k in range(steps + 1) for sign in (-1, 1)]
+        trials = [edge] + [
+            edge + sign * k * CLAMP_FIT_STEP_MM for k in range(1, steps + 1) for sign in (-1, 1)
+        ]
         chosen = replace(patch, pattern=with_clamp(base, None))
         for e in trials:
             if MIN_FEATURE_MM - 1e-9 <= e <= top + 1e-9:

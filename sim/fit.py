@@ -14,12 +14,12 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numpy.typing import NDArray
 from shrinkfold.sim.caliper import CaliperReading, read_patch
-from shrinkfold.sim.mesh import build_mesh
+from shrinkfold.sim.mesh import HexMesh, build_mesh
 from shrinkfold.sim.model import Material, build_model
 from shrinkfold.sim.solver import ShapeMatchingSolver, State
 
 from shrinkfold.calibration import Calibration
-from shrinkfold.codes import Codes, Patch, Pattern
+from shrinkfold.codes import Codes, Patch, PatchType, Pattern
 from shrinkfold.layout import layout_from_codes
 
 Array = NDArray[np.float64]
@@ -80,15 +80,9 @@ class CouponSimulator:
 
         ``key`` names the coupon for warm starts across material changes (None: cold start).
         """
-        from shrinkfold.codes import FilmSettings
-
         dual = ptype == "dual_axis"
         center = (self.L / 2, self.L / 2)
-        patch = Patch(
-            0, 0, center, "dual_axis" if dual else "one_axis", 0.0, 0.1, "up", pattern=pattern
-        )
-        codes = Codes(self.L, (patch,), film=FilmSettings(self.t, self.r))
-        mesh = build_mesh(layout_from_codes(codes), self.element_mm)
+        mesh = self._coupon_mesh("dual_axis" if dual else "one_axis", pattern)
         solver = ShapeMatchingSolver(build_model(mesh, material))
         start = self._warm.get(key) if key is not None else None
         if start is None or start.shape != mesh.vertices.shape:
@@ -111,25 +105,27 @@ class CouponSimulator:
         bare) and no other resin: sqrt(folded / flat mid-surface area)."""
         from shrinkfold.sim.output import mid_surface
 
-        from shrinkfold.codes import CLAMP_PARAM, FilmSettings
+        from shrinkfold.codes import CLAMP_PARAM
+        from shrinkfold.surface.mesh import face_areas
 
-        center = (self.L / 2, self.L / 2)
         pattern = Pattern(params={CLAMP_PARAM: edge_mm} if edge_mm > 0 else {})
-        patch = Patch(0, 0, center, "dual_axis", 0.0, 0.1, "up", pattern=pattern)
-        codes = Codes(self.L, (patch,), film=FilmSettings(self.t, self.r))
-        mesh = build_mesh(layout_from_codes(codes), self.element_mm)
+        mesh = self._coupon_mesh("dual_axis", pattern)
         solver = ShapeMatchingSolver(build_model(mesh, material))
         result = solver.solve(
             State(mesh.vertices), max_iterations=self.max_iterations, tol=self.tol
         )
         used, tris = mid_surface(mesh)
+        folded = face_areas(result.state.positions[used], tris).sum()
+        flat = face_areas(mesh.vertices[used], tris).sum()
+        return math.sqrt(folded / flat), result.converged
 
-        def area(points: Array) -> float:
-            p = points[used][tris]
-            cross = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
-            return 0.5 * float(np.linalg.norm(cross, axis=1).sum())
+    def _coupon_mesh(self, ptype: PatchType, pattern: Pattern) -> HexMesh:
+        """The hex mesh of one L x L coupon of ``ptype`` carrying ``pattern`` (orientation up)."""
+        from shrinkfold.codes import FilmSettings
 
-        return math.sqrt(area(result.state.positions) / area(mesh.vertices)), result.converged
+        patch = Patch(0, 0, (self.L / 2, self.L / 2), ptype, 0.0, 0.1, "up", pattern=pattern)
+        codes = Codes(self.L, (patch,), film=FilmSettings(self.t, self.r))
+        return build_mesh(layout_from_codes(codes), self.element_mm)
 
 
 def predict_rows(

@@ -58,8 +58,8 @@ class SurfaceMap:
         readings: per patch (row, col) what the rule read.
         saddles: patches coded by their dominant axis only.
         seconds: time from the validated surface to the codes.
-        metric: the metric-control plan (:mod:`.metric`), None when off or no clamp table.
-        gain: g, the cut film's extra factor (cut = flat / (R g)); 1 without clamps.
+        metric: the metric-control plan (:mod:`.metric`) the layout used; None when off, without
+            a clamp table, or when no patch was clamped.
         clamps: the two-sided clamp edge (mm) of each patch that has one.
     """
 
@@ -74,8 +74,12 @@ class SurfaceMap:
     saddles: list[SaddleNote] = field(default_factory=list)
     seconds: float = 0.0
     metric: MetricPlan | None = None
-    gain: float = 1.0
     clamps: dict[tuple[int, int], float] = field(default_factory=dict)
+
+    @property
+    def gain(self) -> float:
+        """g, the cut film's extra factor (cut = flat / (R g)); 1 without clamps."""
+        return self.metric.gain if self.metric is not None else 1.0
 
 
 def current() -> SurfaceMap | None:
@@ -161,18 +165,20 @@ def map_surface(
     V, F = surface.vertices, surface.faces
     w = vertex_areas(V, F)
     center = (V[:, :2] * w[:, None]).sum(0) / w.sum()
-    plan = None
+    plan = curve = None
     if metric is None:
         metric = state.clamps()
     if metric and calibration.clamp is not None:
-        plan = plan_metric(V, F, flat.uv, calibration.clamp.for_patch_size(patch_size_mm))
+        curve = calibration.clamp.for_patch_size(patch_size_mm)
+        plan = plan_metric(V, F, flat.uv, curve)
     clamps: dict[tuple[int, int], float] = {}
+    normals = vertex_normals(V, F)
     # with metric control the cut is scaled by 1 / (R g): tried first, kept if any patch is
     # clamped (else the plain 1 / R layout, unchanged for developable targets)
     for gain in ([plan.gain] if plan is not None and plan.gain > 1 else []) + [1.0]:
         cut_uv = center + (flat.uv - center) / (R * gain)
         piece = _outline(cut_uv, boundary_loop(F))
-        sampler = Sampler(flat.uv, V, F, vertex_normals(V, F), center, R * gain)
+        sampler = Sampler(flat.uv, V, F, normals, center, R * gain)
         try:
             codes, readings, saddles = _codes(
                 surface.source, sampler, piece, patch_size_mm, film, calibration, R
@@ -183,14 +189,8 @@ def map_surface(
             continue  # e.g. a phi beyond the calibration read over L R g: the plain layout
         if gain == 1.0:
             break
-        assert plan is not None and calibration.clamp is not None
-        clamps = patch_clamps(
-            plan,
-            codes.patches,
-            patch_size_mm,
-            cut_uv[F].mean(axis=1),
-            calibration.clamp.for_patch_size(patch_size_mm),
-        )
+        assert plan is not None and curve is not None
+        clamps = patch_clamps(plan, codes.patches, patch_size_mm, cut_uv[F].mean(axis=1), curve)
         if clamps:
             break
     result = SurfaceMap(
@@ -205,17 +205,11 @@ def map_surface(
         saddles=saddles,
         seconds=time.monotonic() - started,
         metric=plan if clamps else None,
-        gain=_kept_gain(clamps, plan),
         clamps=clamps,
     )
     if record:
         state.record(result)
     return result
-
-
-def _kept_gain(clamps: dict[tuple[int, int], float], plan: MetricPlan | None) -> float:
-    """The gain the kept layout used: the plan's when it clamped a patch, else 1."""
-    return plan.gain if clamps and plan is not None else 1.0
 
 
 def _read_all(
