@@ -1,4 +1,4 @@
-"""shrinkfold.cad: build123d features (film, bars, dashed bars, cross, islands), the sheet
+"""shrinkfold.cad: build123d features (film, bars, dashed bars, lines, cross, islands), the sheet
 assembly, STEP/STL export and the manifold3d checks. Importing this package imports OCP (about
 2 s): keep it off fast paths."""
 
@@ -8,6 +8,7 @@ from shrinkfold.cad.features import (
     DashedBars,
     FilmSheet,
     IslandArray,
+    Lines,
     ParallelBars,
     prism,
 )
@@ -18,6 +19,7 @@ __all__ = [
     "DashedBars",
     "FilmSheet",
     "IslandArray",
+    "Lines",
     "ParallelBars",
     "SheetBodies",
     "build_sheet",

@@ -13,12 +13,11 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import build123d as bd
-import manifold3d as mf
 import numpy as np
 
-from shrinkfold.codes import Pattern, validate_pattern
+from shrinkfold.codes import Patch, Pattern, validate_pattern
 from shrinkfold.errors import ShrinkfoldError
-from shrinkfold.layout import Polygon, frame_to_world, pattern_local, polygons_of
+from shrinkfold.layout import Polygon, patch_pattern, polygons_of
 
 
 def _wire(ring: np.ndarray, z: float) -> bd.Wire:
@@ -39,9 +38,9 @@ def prism(polygons: Sequence[Polygon], z0: float, thickness: float) -> list[bd.S
 def _pattern_part(
     pattern: Pattern, patch_size: float, axis_deg: float, thickness: float
 ) -> bd.Part:
-    rings = frame_to_world(pattern_local(pattern, patch_size, axis_deg), (0.0, 0.0), axis_deg)
-    cs = mf.CrossSection([np.ascontiguousarray(r) for r in rings], mf.FillRule.NonZero)
-    cs = cs ^ mf.CrossSection.square((patch_size, patch_size), center=True)
+    # the layout's own function, on a patch at the origin: the same shape, tips dropped alike
+    patch = Patch(0, 0, (0.0, 0.0), "one_axis", axis_deg, 0.0, "up", pattern=pattern)
+    cs = patch_pattern(patch, patch_size)
     return bd.Part(bd.Compound(prism(polygons_of(cs), 0.0, thickness)).wrapped)
 
 
@@ -221,6 +220,45 @@ class IslandArray(bd.BasePartObject):
         pattern = Pattern("dots", "top", edge, params=params)
         _validated(pattern, patch_size)
         part = _pattern_part(pattern, patch_size, 0.0, thickness)
+        super().__init__(part=part, rotation=rotation, align=align, mode=mode)
+
+
+class Lines(bd.BasePartObject):
+    """A one-axis patch's lines: bars of ``bar_width`` every ``pitch`` across the axis, through
+    the patch and stopping 0.3 mm inside it, shifted by ``phase`` along the axis (the shift that
+    makes neighbouring patches' lines run on: :func:`shrinkfold.layout.patch_line_phase`).
+
+    Args:
+        patch_size: patch edge L in mm.
+        bar_width: line width in mm.
+        pitch: line spacing in mm (>= bar_width + 0.5).
+        phase: shift along the axis in mm. Defaults to 0 (a line through the patch centre).
+        axis_deg: folding axis, degrees from +x. Defaults to 0.
+        thickness: resin layer thickness in mm. Defaults to 0.1.
+        rotation: angles to rotate about the axes. Defaults to (0, 0, 0).
+        align: align min, center, or max of the part. Defaults to None.
+        mode: combine mode. Defaults to Mode.ADD.
+
+    Raises:
+        ShrinkfoldError: parameters outside the family's rules (the reader's message).
+    """
+
+    def __init__(
+        self,
+        patch_size: float,
+        bar_width: float,
+        pitch: float,
+        phase: float = 0.0,
+        axis_deg: float = 0.0,
+        thickness: float = 0.1,
+        rotation: bd.RotationLike = (0, 0, 0),
+        align: bd.Align | tuple[bd.Align, bd.Align, bd.Align] | None = None,
+        mode: bd.Mode = bd.Mode.ADD,
+    ):
+        params = {"line_pitch_mm": pitch, "offset_mm": [phase, 0.0]}
+        pattern = Pattern("bars", "top", bar_width, count=1, params=params)
+        _validated(pattern, patch_size)
+        part = _pattern_part(pattern, patch_size, axis_deg, thickness)
         super().__init__(part=part, rotation=rotation, align=align, mode=mode)
 
 

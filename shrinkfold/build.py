@@ -34,6 +34,7 @@ from shrinkfold.layout import (
     Layout,
     attach_clamps,
     layout_from_codes,
+    phase_lines,
     place_on_film,
     write_layout,
 )
@@ -321,7 +322,7 @@ def resolve_patterns(codes: Codes, calibration: Calibration, source: str) -> Cod
     from shrinkfold.surface.mapper import current
 
     chosen = [p.key for p in codes.patches if p.pattern is None]
-    codes = place_on_film(assign_patterns(codes, calibration, source), chosen)
+    codes = place_on_film(phase_lines(assign_patterns(codes, calibration, source), chosen), chosen)
     mapping = current()
     if mapping is None or not mapping.clamps:
         return codes

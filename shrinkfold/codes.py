@@ -44,10 +44,14 @@ KINDS_FOR_TYPE: Final[dict[str, tuple[str, ...]]] = {
 #: The ``params`` keys of each pattern family (docs/patterns.md); other keys are kept and ignored.
 FAMILY_PARAMS: Final[dict[str, tuple[str, ...]]] = {
     "none": (),
-    "bars": ("dash_mm", "gap_mm"),
+    "bars": ("dash_mm", "gap_mm", "line_pitch_mm"),
     "cross": (),
     "dots": ("pitch_mm", "count"),
 }
+#: The ``params`` keys that make bars dashed.
+DASH_PARAMS: Final = ("dash_mm", "gap_mm")
+#: ``params`` key of bars drawn as lines (docs/patterns.md).
+LINE_PITCH_PARAM: Final = "line_pitch_mm"
 #: ``params`` key every drawn kind accepts: the pattern's shift [du, dv] in the patch frame (mm),
 #: set where the outline clips a patch so the pattern lands on the film that is kept.
 OFFSET_PARAM: Final = "offset_mm"
@@ -102,7 +106,8 @@ class Pattern:
         count: number of parallel bars (bars only, 1-3; the paper uses 3).
         length_mm: bar length; None = through the whole patch.
         arm_length_mm: cross arm length; None = L - 1 mm.
-        params: the family parameters: ``dash_mm`` and ``gap_mm`` make bars dashed; ``dots``
+        params: the family parameters: ``dash_mm`` and ``gap_mm`` make bars dashed,
+            ``line_pitch_mm`` makes them lines (one bar every pitch, see :mod:`layout`); ``dots``
             need ``pitch_mm`` and may give ``count`` (islands per row, odd); any drawn kind
             may give ``offset_mm`` [du, dv], its shift in the patch frame. Other keys are kept
             and ignored.
@@ -123,9 +128,16 @@ class Pattern:
         Raises:
             ValueError: only one of the two is given, or one is not a number.
         """
-        if self.kind != "bars" or not any(k in self.params for k in FAMILY_PARAMS["bars"]):
+        if self.kind != "bars" or not any(k in self.params for k in DASH_PARAMS):
             return None
         return (_param_number(self.params, "dash_mm"), _param_number(self.params, "gap_mm"))
+
+    @property
+    def line_pitch_mm(self) -> float | None:
+        """Line pitch of bars drawn as lines (mm, ``params.line_pitch_mm``); None otherwise."""
+        if self.kind != "bars" or LINE_PITCH_PARAM not in self.params:
+            return None
+        return _param_number(self.params, LINE_PITCH_PARAM)
 
     @property
     def pitch_mm(self) -> float | None:
@@ -164,6 +176,31 @@ def with_clamp(pattern: Pattern, clamp_mm: float | None) -> Pattern:
     if clamp_mm:
         params[CLAMP_PARAM] = float(clamp_mm)
     return replace(pattern, params=params)
+
+
+def _validate_lines(pattern: Pattern) -> None:
+    """The rules of bars drawn as lines (``params.line_pitch_mm``; docs/patterns.md).
+
+    Raises:
+        ValueError: naming the field.
+    """
+    pitch = _param_number(pattern.params, LINE_PITCH_PARAM)
+    width = float(pattern.bar_width_mm or 0.0)
+    if pattern.count != 1:
+        raise ValueError(
+            f"lines ('params.{LINE_PITCH_PARAM}') draw one bar per pitch: 'count' must be 1, "
+            f"got {pattern.count}"
+        )
+    if pattern.length_mm is not None or any(k in pattern.params for k in DASH_PARAMS):
+        raise ValueError(
+            f"lines ('params.{LINE_PITCH_PARAM}') run through the whole patch: no "
+            f"'length_mm', 'params.dash_mm' or 'params.gap_mm'"
+        )
+    if pitch - width < MIN_FEATURE_MM - _FAMILY_TOL_MM:
+        raise ValueError(
+            f"field 'params.{LINE_PITCH_PARAM}' {pitch:g} mm leaves {pitch - width:g} mm between "
+            f"{width:g} mm lines; gaps must be >= {MIN_FEATURE_MM} mm"
+        )
 
 
 def _param_number(params: Mapping[str, Any], key: str) -> float:
@@ -262,7 +299,9 @@ def validate_pattern(pattern: Pattern, patch_size_mm: float | None) -> None:
         count = pattern.count
         if isinstance(count, bool) or not isinstance(count, int) or not 1 <= count <= MAX_BARS:
             raise ValueError(f"field 'count' must be 1, 2 or {MAX_BARS} bars, got {count!r}")
-        given = [k for k in FAMILY_PARAMS["bars"] if k in pattern.params]
+        if LINE_PITCH_PARAM in pattern.params:
+            _validate_lines(pattern)
+        given = [k for k in DASH_PARAMS if k in pattern.params]
         if len(given) == 1:
             raise ValueError(
                 f"dashed bars need both 'params.dash_mm' and 'params.gap_mm'; "

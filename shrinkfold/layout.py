@@ -224,6 +224,9 @@ def pattern_local(pattern: Pattern, patch_size_mm: float, axis_deg: float = 0.0)
     centre), keeping only the whole dashes that lie within the bar's :func:`dash_extent` (at
     most L - 1 mm: a 0.5 mm margin to the patch edge along the bar) and wholly inside the patch
     square (it matters at oblique axes): a dash is left out, never cut into a sliver.
+    Lines (``params.line_pitch_mm`` p): one bar every p, at u = k p (k integer) before the
+    shift, through the whole square; :func:`phase_lines` shifts them so that patches of the
+    same axis and pitch continue each other's lines across their common edges.
     Cross: one arm along u, one along v. Dots: n x n square islands of edge w on a grid of
     ``params.pitch_mm`` centred on the patch (n from :func:`dots_per_row`), square to the patch
     (an isotropic array: its x/y grid does not turn with the axis, so it always fits the
@@ -254,7 +257,11 @@ def _pattern_rings(
     L = patch_size_mm
     w = float(pattern.bar_width_mm or 0.0)
     if pattern.kind == "bars":
-        centres = [(i + 0.5) / pattern.count * L - L / 2 for i in range(pattern.count)]
+        pitch = pattern.line_pitch_mm
+        if pitch is None:
+            centres = [(i + 0.5) / pattern.count * L - L / 2 for i in range(pattern.count)]
+        else:
+            centres = _line_centres(pitch, w, L, axis_deg, offset[0])
         dashes = pattern.dashes
         if dashes is None:
             half = 0.5 * (pattern.length_mm if pattern.length_mm is not None else 2.0 * L)
@@ -274,6 +281,26 @@ def _pattern_rings(
         # frame_to_world turns the patch frame by the axis: turn the grid back so it ends square
         return frame_to_world(squares, (0.0, 0.0), -axis_deg)
     raise ShrinkfoldError(f"pattern kind {pattern.kind!r} has no geometry")
+
+
+def grid_aligned(axis_deg: float) -> bool:
+    """Whether an axis runs along the grid (within :data:`GRID_ALIGNED_DEG`): its lines then run
+    along two of a patch's edges instead of crossing them."""
+    a = math.radians(axis_deg)
+    return min(abs(math.sin(a)), abs(math.cos(a))) <= math.sin(math.radians(GRID_ALIGNED_DEG))
+
+
+def _line_centres(pitch: float, width: float, L: float, axis_deg: float, du: float) -> list[float]:
+    """u of a lines pattern's bars before the shift ``du`` (patch frame, mm). Oblique: every
+    line the square may hold. Along the grid, a line belongs to the patch its centre lies in
+    (u + du in [-L/2, L/2)) and is moved inside by up to half its width, so that none is cut
+    in two along a patch edge (two slivers) and none is drawn twice."""
+    reach = math.ceil((L / math.sqrt(2.0) + width + abs(du)) / pitch)
+    centres = [k * pitch for k in range(-reach, reach + 1)]
+    if not grid_aligned(axis_deg):
+        return centres
+    half = L / 2 - width / 2
+    return [min(max(c + du, -half), half) - du for c in centres if -L / 2 <= c + du < L / 2]
 
 
 def _dashed_bars(
@@ -335,7 +362,22 @@ def patch_pattern(
         pattern_local(patch.pattern, patch_size_mm, patch.axis_deg), patch.center_mm, patch.axis_deg
     )
     cs = mf.CrossSection([np.ascontiguousarray(r) for r in rings], mf.FillRule.NonZero)
+    if patch.pattern.line_pitch_mm is not None:  # the tips an oblique cut leaves are dropped
+        return _clip_to_film(_clip_to_film(cs, _line_clip(patch, patch_size_mm)), clip)
     return _clip_to_film(cs ^ square(patch.center_mm, patch_size_mm), clip)
+
+
+def _line_clip(patch: Patch, patch_size_mm: float) -> mf.CrossSection:
+    """Where a lines pattern is kept: its patch square less :data:`LINE_END_MM` on every edge
+    its lines cross (all four at an oblique axis; the two across them along the grid), so that
+    a line and its continuation in the neighbour stay 0.6 mm apart (two printable bodies the
+    0.5 mm rules accept, whatever the angle the line crosses the edge at)."""
+    L, e = patch_size_mm, LINE_END_MM
+    if not grid_aligned(patch.axis_deg):
+        return square(patch.center_mm, L - 2.0 * e)
+    ring = frame_to_world([_rect(-L / 2, L / 2, -L / 2 + e, L / 2 - e)], patch.center_mm,
+                          patch.axis_deg)[0]  # fmt: skip
+    return mf.CrossSection([np.ascontiguousarray(ring)], mf.FillRule.NonZero)
 
 
 def _clip_to_film(cs: mf.CrossSection, clip: mf.CrossSection | None) -> mf.CrossSection:
@@ -390,6 +432,10 @@ def _drop_slivers(cs: mf.CrossSection) -> mf.CrossSection:
 # Codes -> layout
 
 
+#: Lines stop this far inside their patch square (mm): see :func:`_line_clip`.
+LINE_END_MM: Final = 0.3
+#: An axis this close to the grid's (deg) runs lines along patch edges: :func:`grid_aligned`.
+GRID_ALIGNED_DEG: Final = 0.5
 #: Shifts tried by :func:`place_on_film`: fractions of the way from the patch centre to the
 #: centroid of the film the outline keeps of the patch.
 PLACEMENT_STEPS: Final = (0.25, 0.5, 0.75, 1.0)
@@ -537,6 +583,46 @@ def place_on_film(codes: Codes, keys: Iterable[tuple[int, int]] | None = None) -
                 best = moved
                 break
         out.append(best)
+    return codes.with_patches(out)
+
+
+def line_phase(along_mm: float, pitch_mm: float) -> float:
+    """The shift du (mm, in [-p/2, p/2)) of the lines of a patch whose centre lies ``along_mm``
+    along the axis from the reference point: the lines then pass through that point every p."""
+    return -(((along_mm + pitch_mm / 2) % pitch_mm) - pitch_mm / 2)
+
+
+def patch_line_phase(patch: Patch, patch_size_mm: float, pitch_mm: float) -> float:
+    """:func:`line_phase` from the centre of patch (0, 0), which lies a whole number of patches
+    from every patch's centre: the same lines for every patch of one axis and pitch, so they
+    run on across the patch edges (at axis 0 and p = L, one through every patch's centre)."""
+    a = math.radians(patch.axis_deg)
+    along = (patch.col * math.cos(a) + patch.row * math.sin(a)) * patch_size_mm
+    return line_phase(along, pitch_mm)
+
+
+def phase_lines(codes: Codes, keys: Iterable[tuple[int, int]] | None = None) -> Codes:
+    """Shift every lines pattern (``params.line_pitch_mm``) by its :func:`line_phase`, written
+    as ``params.offset_mm`` [du, 0]. A bar that ends at a patch edge while its neighbour's goes
+    on leaves a stretch of bare film there that bends as little as bare film does; the
+    continued lines bend the whole part alike (docs/patterns.md, "Lines").
+
+    Args:
+        codes: resolved codes.
+        keys: the (row, col) of the patches that may move (default: all), e.g. only those whose
+            pattern the codes stage chose, so explicit patterns stay as written.
+    """
+    movable = None if keys is None else set(keys)
+    out = []
+    for patch in codes.patches:
+        pattern = patch.pattern
+        pitch = pattern.line_pitch_mm if pattern is not None else None
+        if pattern is None or pitch is None or (movable is not None and patch.key not in movable):
+            out.append(patch)
+            continue
+        du = round(patch_line_phase(patch, codes.patch_size_mm, pitch), 6)
+        params = {**pattern.params, OFFSET_PARAM: [du, 0.0]}
+        out.append(replace(patch, pattern=replace(pattern, params=params)))
     return codes.with_patches(out)
 
 

@@ -11,8 +11,10 @@ Choice rule for a patch of phi (documented in docs/patterns.md):
 
 1. the measured family (the paper's three bars / cross, Table 2) wherever it covers phi: a
    measurement beats a prediction;
-2. else the family that covers phi with the fewest resin components, then the largest smallest
-   feature (ties: fewer, larger features), its parameter interpolated linearly to hit phi;
+2. else the family that covers phi and spreads the bend across the patch (one-axis: lines and
+   bars through the patch before short bars: :func:`bend_spread`), then the fewest resin
+   components, then the largest smallest feature (ties: fewer, larger features), its parameter
+   interpolated linearly to hit phi;
 3. else the nearest reachable phi (a family's end, or no pattern at the uncoated film's phi).
 
 Pure: numpy and the codes types only. The lookup is stored in the calibration TOML as
@@ -43,6 +45,7 @@ LENGTH_FIELDS: Final = (
     "params.dash_mm",
     "params.gap_mm",
     "params.pitch_mm",
+    "params.line_pitch_mm",
 )
 #: Pattern kinds allowed per patch type.
 KINDS_FOR_TYPE: Final = {"one_axis": ("bars",), "dual_axis": ("cross", "dots")}
@@ -97,6 +100,9 @@ def min_feature_mm(pattern: Mapping[str, Any], patch_size_mm: float) -> float:
     count = get_field(pattern, "count")
     if pattern.get("kind") == "bars" and width is not None and count and count > 1:
         sizes.append(patch_size_mm / float(count) - float(width))
+    line_pitch = get_field(pattern, "params.line_pitch_mm")
+    if line_pitch is not None and width is not None:
+        sizes.append(float(line_pitch) - float(width))
     pitch = get_field(pattern, "params.pitch_mm")
     if pitch is not None and width is not None:
         sizes.append(float(pitch) - float(width))
@@ -118,6 +124,10 @@ class Family:
         chord_mm: (n,) the caliper chord of each sample, mm (for the patch-size rule).
         components: resin components per patch (the "fewer features" of the tie rule).
         measured: True for the paper's Table 2 family.
+        phi_part: (n,) the phi each sample bends a part to (one-axis families: the arc of a
+            tile's centre patch, shifted like ``phi`` onto the measurements; docs/patterns.md,
+            "Lines"), what the choice matches the mapper's phi with; None: ``phi`` (the
+            coupon's reading, as the paper's method takes it).
     """
 
     ptype: str
@@ -130,18 +140,25 @@ class Family:
     chord_mm: tuple[float, ...]
     components: int
     measured: bool = False
+    phi_part: tuple[float, ...] | None = None
+
+    @property
+    def choice_phi(self) -> tuple[float, ...]:
+        """(n,) the phi the choice rule reads: ``phi_part`` where known, else ``phi``."""
+        return self.phi_part if self.phi_part is not None else self.phi
 
     @property
     def phi_range(self) -> tuple[float, float]:
-        return (self.phi[0], self.phi[-1])
+        return (self.choice_phi[0], self.choice_phi[-1])
 
     def covers(self, phi: float) -> bool:
         lo, hi = self.phi_range
         return lo - PHI_EPS <= phi <= hi + PHI_EPS
 
     def value_for(self, phi: float) -> float:
-        """The parameter (mm) that gives ``phi``, linear between samples, clamped to the ends."""
-        return float(np.interp(phi, self.phi, self.values))
+        """The parameter (mm) that gives ``phi`` (:attr:`choice_phi`), linear between samples,
+        clamped to the ends."""
+        return float(np.interp(phi, self.choice_phi, self.values))
 
     def pattern_json(self, value: float, side: str) -> dict[str, Any]:
         obj = with_field(self.template, self.vary, round(float(value), 3))
@@ -157,13 +174,23 @@ class Family:
         None when none is left."""
         template = scale_lengths(self.template, scale, self.vary)
         keep = []
-        for value, phi, chord in zip(self.values, self.phi, self.chord_mm, strict=True):
+        parts = self.choice_phi
+        for value, phi, part, chord in zip(
+            self.values, self.phi, parts, self.chord_mm, strict=True
+        ):
             probe = with_field(template, self.vary, value * scale)
             if min_feature_mm(probe, patch_size_mm) >= MIN_FEATURE_MM - 1e-9:
-                keep.append((value * scale, rescale_phi(phi, chord, thickness_mm, scale), chord))
+                keep.append(
+                    (
+                        value * scale,
+                        rescale_phi(phi, chord, thickness_mm, scale),
+                        rescale_phi(part, chord, thickness_mm, scale),
+                        chord,
+                    )
+                )
         if len(keep) < 2:
             return None
-        values, phis, chords = zip(*keep, strict=True)
+        values, phis, part_phis, chords = zip(*keep, strict=True)
         ratio = [p / q if q else 1.0 for p, q in zip(self.phi_sim, self.phi, strict=True)]
         sims = tuple(p * r for p, r in zip(phis, ratio, strict=False))
         return replace(
@@ -173,6 +200,7 @@ class Family:
             phi=tuple(phis),
             phi_sim=sims,
             chord_mm=tuple(c * scale for c in chords),
+            phi_part=tuple(part_phis) if self.phi_part is not None else None,
         )
 
 
@@ -187,6 +215,8 @@ class PatternLookup:
         """d phi_sim / d phi at ``phi``: how the simulator's reading moves with the mapped phi
         (every family of a type shares the one transfer map, so their samples are pooled);
         1 outside the samples, where the map is a shift."""
+        if self.families[ptype] and all(f.phi_part is not None for f in self.families[ptype]):
+            return 1.0  # phi_part is the simulator's own figure, shifted: slope 1
         pairs = sorted(
             {(a, b) for f in self.families[ptype] for a, b in zip(f.phi, f.phi_sim, strict=True)}
         )
@@ -244,9 +274,41 @@ class PatternLookup:
         return nearest.pattern(nearest.value_for(phi), side), nearest
 
 
-def _rank(fam: Family, value: float, patch_size_mm: float) -> tuple[int, int, float]:
+def reads_as_part(ptype: str, pattern: Pattern | None) -> bool:
+    """Whether the lookup gives ``pattern``'s phi as the bend in a part (``phi_part``: every
+    synthesized one-axis family) rather than as a coupon's caliper reading (the paper's three
+    bars, measured in Table 2, and every dual-axis family)."""
+    if ptype != "one_axis" or pattern is None or pattern.kind != "bars":
+        return False
+    paper = (
+        pattern.count == 3
+        and pattern.length_mm is None
+        and pattern.dashes is None
+        and pattern.line_pitch_mm is None
+    )
+    return not paper
+
+
+def bend_spread(fam: Family) -> int:
+    """How a one-axis family spreads the bend across the axis: 0 through the patch (lines, and
+    bars solid or dashed with no ``length_mm``), 1 short bars (every other type: 0). A caliper
+    reads the depth of a coupon, and a bend gathered under a short bar reads deeper than the
+    same turning spread evenly: on the gentle cylinder (R 12 mm) the short bars chosen for phi
+    0.145 folded the part to a radius of 20 mm (docs/patterns.md, "Lines")."""
+    if fam.ptype != "one_axis":
+        return 0
+    short = get_field(fam.template, "length_mm") is not None or fam.vary == "length_mm"
+    return 1 if short else 0
+
+
+def _rank(fam: Family, value: float, patch_size_mm: float) -> tuple[int, int, int, float]:
     probe = fam.pattern_json(value, "top")
-    return (0 if fam.measured else 1, fam.components, -min_feature_mm(probe, patch_size_mm))
+    return (
+        0 if fam.measured else 1,
+        bend_spread(fam),
+        fam.components,
+        -min_feature_mm(probe, patch_size_mm),
+    )
 
 
 def _floats(raw: Any, what: str, n: int | None) -> tuple[float, ...]:
@@ -290,7 +352,12 @@ def parse_family(raw: Any, ptype: str, index: int, source: str) -> Family:
         components = raw.get("components", 1)
         if not isinstance(components, int) or components < 1:
             raise ValueError("'components' must be an integer >= 1")
-        family = Family(ptype, label, template, vary, values, phi, phi_sim, chord, components)
+        part = _floats(raw["phi_part"], "phi_part", n) if "phi_part" in raw else None
+        if part is not None and any(b <= a for a, b in itertools.pairwise(part)):
+            raise ValueError("'phi_part' must be strictly increasing")
+        family = Family(
+            ptype, label, template, vary, values, phi, phi_sim, chord, components, phi_part=part
+        )
         family.pattern(values[0], "top")  # the template must make a valid pattern
     except ValueError as exc:
         raise ShrinkfoldError(f"{where}: {exc}") from None
@@ -349,6 +416,11 @@ def lookup_toml(families: Sequence[Family]) -> str:
             f"phi = {toml_value([round(v, 4) for v in f.phi])}",
             f"phi_sim = {toml_value([round(v, 4) for v in f.phi_sim])}",
             f"chord_mm = {toml_value([round(v, 4) for v in f.chord_mm])}",
+            *(
+                [f"phi_part = {toml_value([round(v, 4) for v in f.phi_part])}"]
+                if f.phi_part is not None
+                else []
+            ),
             "",
         ]
     return "\n".join(lines)

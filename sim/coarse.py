@@ -159,7 +159,7 @@ class CoarseSpace:
 
     def _cell_blocks(
         self, padded: NDArray[np.int64], positions: Array, centres: Array, weights: Array,
-        targets: Array, area: AreaTerm | None = None,
+        targets: Array, area: AreaTerm | None = None, warp_relief: float = 0.0,
     ) -> Array:  # fmt: skip
         """(b, 24, 24) sum over each cell's elements of P_e^T H_e P_e, for the cells' padded
         element lists ``padded`` (b, per_cell). P_e's translation columns are phi (x) I_3, so
@@ -181,6 +181,11 @@ class CoarseSpace:
         S = self._rotation_columns(elements, corners, centres)
         centred = corners - corners.mean(axis=1, keepdims=True)
         B = twist_factors(centred, targets[elements]) * root_w[:, None, None]  # (k, 24, 3)
+        if warp_relief:  # M = N - relief b b^T: the warp mode's columns b (x) e_d, subtracted
+            from shrinkfold.sim.solver import WARP_MODE
+
+            warp = np.einsum("a,de->ade", WARP_MODE, np.eye(3)).reshape(24, 3)
+            B = np.concatenate([B, warp[None] * (np.sqrt(warp_relief) * root_w)[:, None, None]], 2)
         if area is not None:  # the normal goes in as a fourth column, added, not subtracted
             g = area_normal_factors(
                 centred, area.inplane[elements], area.weights[elements], area.targets[elements]
@@ -208,10 +213,11 @@ class CoarseSpace:
         blocks[:, :, 3:, :, :3] = tr.transpose(0, 3, 4, 1, 2)
         blocks[:, :, 3:, :, 3:] = rr
         A = blocks.reshape(b, 24, 24)
-        twists = np.ascontiguousarray(C[..., :3]).reshape(b, 24, 3 * per_cell)
+        r_t = 6 if warp_relief else 3
+        twists = np.ascontiguousarray(C[..., :r_t]).reshape(b, 24, r_t * per_cell)
         A -= np.matmul(twists, twists.transpose(0, 2, 1))
-        if r_b > 3:
-            normals = np.ascontiguousarray(C[..., 3]).reshape(b, 24, per_cell)
+        if r_b > r_t:
+            normals = np.ascontiguousarray(C[..., r_t]).reshape(b, 24, per_cell)
             A += np.matmul(normals, normals.transpose(0, 2, 1))
         return A
 
@@ -223,6 +229,7 @@ class CoarseSpace:
         pins: NDArray[np.int64],
         pin_weight: float,
         area: AreaTerm | None = None,
+        warp_relief: float = 0.0,
     ) -> sp.csc_matrix:
         """H_c (6 nc, 6 nc): P^T (half the projected Hessian, pins included) P at ``positions``.
 
@@ -230,13 +237,20 @@ class CoarseSpace:
             positions: (n, 3) mm. weights: (m,). targets: (m, 8, 3) centred target shapes, mm.
             pins: pinned vertices; pin_weight: their spring (on the translations, as in L).
             area: the model's area term, whose quadratic part (as in L) is included.
+            warp_relief: 1 - the warp mode's weight in E (as in L; sim/solver.py).
         """
         centres = self.centres(positions)
         sums = np.empty((self.n_cells, 24, 24))
         step = max(1, COARSE_BLOCK // self.cell_elements.shape[1])
         for lo in range(0, self.n_cells, step):
             sums[lo : lo + step] = self._cell_blocks(
-                self.cell_elements[lo : lo + step], positions, centres, weights, targets, area
+                self.cell_elements[lo : lo + step],
+                positions,
+                centres,
+                weights,
+                targets,
+                area,
+                warp_relief,
             )
         data = np.bincount(self._slot, weights=sums.reshape(-1), minlength=len(self._indices))
         H = sp.csc_matrix((data, self._indices, self._indptr), shape=(self.size, self.size))

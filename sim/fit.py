@@ -19,10 +19,20 @@ from shrinkfold.sim.model import Material, build_model
 from shrinkfold.sim.solver import ShapeMatchingSolver, State
 
 from shrinkfold.calibration import Calibration
-from shrinkfold.codes import Codes, Patch, PatchType, Pattern
+from shrinkfold.codes import OFFSET_PARAM, Codes, Patch, PatchType, Pattern, Piece
 from shrinkfold.layout import layout_from_codes
 
 Array = NDArray[np.float64]
+
+#: A lines coupon holds at least this many lines and is at least this many patches wide along
+#: the axis: with one line, the coupon's free sides curl the bare film beside it as no part
+#: does (on the gentle cylinder at 10 mm pitch: radius 14.7 mm read on a one-line coupon,
+#: 12.2 on a three-line one, 12.2 in the part).
+LINES_COUPON_MIN = 3
+#: Patches along the axis of the strip :meth:`CouponSimulator.simulate_tile` reads the centre
+#: one of, one patch across. For 10 mm lines it reads 0.137, a 3 x 3 tile 0.152, the inner
+#: patches of the gentle cylinder built with them 0.143; the strip costs a third of the tile.
+TILE = 3
 
 
 @dataclass(frozen=True)
@@ -82,7 +92,10 @@ class CouponSimulator:
         """
         dual = ptype == "dual_axis"
         center = (self.L / 2, self.L / 2)
-        mesh = self._coupon_mesh("dual_axis" if dual else "one_axis", pattern)
+        if pattern.line_pitch_mm is not None:
+            mesh, center = self._lines_mesh(pattern)
+        else:
+            mesh = self._coupon_mesh("dual_axis" if dual else "one_axis", pattern)
         solver = ShapeMatchingSolver(build_model(mesh, material))
         start = self._warm.get(key) if key is not None else None
         if start is None or start.shape != mesh.vertices.shape:
@@ -118,6 +131,57 @@ class CouponSimulator:
         folded = face_areas(result.state.positions[used], tris).sum()
         flat = face_areas(mesh.vertices[used], tris).sum()
         return math.sqrt(folded / flat), result.converged
+
+    def simulate_tile(self, pattern: Pattern, material: Material) -> tuple[float, bool]:
+        """The phi a one-axis ``pattern`` bends a part to: a strip of TILE patches of it along
+        the axis (lines phased to run on, :func:`~shrinkfold.layout.phase_lines`), the centre
+        patch read as the arc it bends (:func:`~shrinkfold.sim.caliper.read_arc`, thickness
+        film + resin).
+
+        A coupon's caliper reading is not that figure: a bend gathered under a short bar reads
+        deeper than the same turning spread evenly, and a coupon's free ends curl as no patch
+        inside a part does (docs/patterns.md, "Lines")."""
+        from shrinkfold.sim.caliper import read_arc
+
+        from shrinkfold.codes import FilmSettings
+        from shrinkfold.layout import phase_lines
+
+        L = self.L
+        patches = tuple(
+            Patch(0, j, ((j + 0.5) * L, L / 2), "one_axis", 0.0, 0.1, "up", pattern=pattern)
+            for j in range(TILE)
+        )
+        codes = phase_lines(Codes(L, patches, film=FilmSettings(self.t, self.r)))
+        mesh = build_mesh(layout_from_codes(codes), self.element_mm)
+        solver = ShapeMatchingSolver(build_model(mesh, material))
+        result = solver.solve(
+            State(mesh.vertices), max_iterations=self.max_iterations, tol=self.tol
+        )
+        centre = (TILE * L / 2, L / 2)
+        phi = read_arc(mesh, result.state.positions, centre, L, 0.0, self.t + self.r)
+        return phi, result.converged
+
+    def _lines_mesh(self, pattern: Pattern) -> tuple[HexMesh, tuple[float, float]]:
+        """The coupon of a lines pattern (pitch p) and the centre to read it at: L across the
+        axis, as every coupon, and k p along it (k = ceil(L / p) lines, p / 2 from each edge), so
+        every line has the film around it a part gives it (at p = L / 3 the Table 2 coupon)."""
+        from shrinkfold.codes import FilmSettings
+        from shrinkfold.layout import line_phase
+
+        pitch = float(pattern.line_pitch_mm or 0.0)
+        k = max(LINES_COUPON_MIN, math.ceil(LINES_COUPON_MIN * self.L / pitch - 1e-9))
+        half = k * pitch / 2
+        outline = (Piece(((-half, 0.0), (half, 0.0), (half, self.L), (-half, self.L))),)
+        shift = pitch / 2 if k % 2 == 0 else 0.0  # even k: no line on the coupon's edge
+        patches = []
+        for j in range(math.ceil(2 * half / self.L - 1e-9)):
+            c = (-half + (j + 0.5) * self.L, self.L / 2)
+            du = round(line_phase(c[0] + shift, pitch), 6)
+            params = {**pattern.params, OFFSET_PARAM: [du, 0.0]}
+            placed = replace(pattern, params=params)
+            patches.append(Patch(0, j, c, "one_axis", 0.0, 0.1, "up", pattern=placed))
+        codes = Codes(self.L, tuple(patches), film=FilmSettings(self.t, self.r), outline=outline)
+        return build_mesh(layout_from_codes(codes), self.element_mm), (0.0, self.L / 2)
 
     def _coupon_mesh(self, ptype: PatchType, pattern: Pattern) -> HexMesh:
         """The hex mesh of one L x L coupon of ``ptype`` carrying ``pattern`` (orientation up)."""

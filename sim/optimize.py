@@ -51,10 +51,16 @@ from shrinkfold.sim.stage import (
 )
 
 from shrinkfold.calibration import Calibration
-from shrinkfold.checks import Check
+from shrinkfold.checks import (
+    Check,
+    check_feature_geometry,
+    check_neighbour_fusion,
+    check_resin_inside,
+)
 from shrinkfold.codes import NO_PATTERN, Codes, Patch, pattern_json
 from shrinkfold.errors import ShrinkfoldError, atomic_write_bytes, atomic_write_text
-from shrinkfold.layout import attach_clamps, layout_from_codes, place_on_film
+from shrinkfold.layout import attach_clamps, layout_from_codes, phase_lines, place_on_film
+from shrinkfold.lookup import reads_as_part
 
 Array = NDArray[np.float64]
 Key = tuple[int, int]
@@ -114,6 +120,13 @@ class FoldEval:
     psi: Array | None = field(default=None, compare=False, repr=False)
     #: the gradient tolerance it was solved to
     tol: float = 1e-6
+    #: the first printing check its layout fails (resin on the film, features and gaps of
+    #: 0.5 mm, no fusion with a neighbour), None when it passes: such a fold is never chosen
+    unprintable: str | None = None
+
+    @property
+    def printable(self) -> bool:
+        return self.unprintable is None
 
     def summary(self) -> dict[str, Any]:
         return {
@@ -191,7 +204,8 @@ def codes_for(
                 clamps[p.key] = edge
             p = replace(p, pattern=calibration.lookup_pattern(p, psi[p.key], prefer)[0])
         out.append(p)
-    return attach_clamps(place_on_film(codes.with_patches(out), psi.keys()), clamps)
+    lined = phase_lines(codes.with_patches(out), psi.keys())
+    return attach_clamps(place_on_film(lined, psi.keys()), clamps)
 
 
 def sensitivity(calibration: Calibration, patch: Patch, psi: float) -> float:
@@ -249,9 +263,19 @@ def fold_part(
     """Solve the whole part at the folding temperature and measure it against the target
     (to ``tol``, default the settings' ``trial_tol``)."""
     tol = settings.trial_tol if tol is None else tol
-    from shrinkfold.sim.caliper import read_patch
+    from shrinkfold.sim.caliper import read_arc, read_patch
 
-    mesh = build_mesh(layout_from_codes(codes), settings.element_mm)
+    layout = layout_from_codes(codes)
+    failed = [
+        c
+        for c in (
+            *check_resin_inside(layout),
+            *check_feature_geometry(layout),
+            *check_neighbour_fusion(codes, layout),
+        )
+        if c.failed
+    ]
+    mesh = build_mesh(layout, settings.element_mm)
     solver = ShapeMatchingSolver(build_model(mesh, material))
     reference = solver.gradient_norm(mesh.vertices)
     start = mesh.vertices if warm is None else transfer_positions(warm.mesh, warm.positions, mesh)
@@ -263,10 +287,13 @@ def fold_part(
         hessian_every=settings.hessian_every,
     )
     positions = result.state.positions
+    L = codes.patch_size_mm
+    thickness = codes.film.thickness_mm + codes.film.resin_thickness_mm
+    # each patch read as the lookup gives its pattern's phi: the arc it bends or the caliper
     phi = {
-        p.key: read_patch(
-            mesh, positions, p.center_mm, codes.patch_size_mm, p.axis_deg, p.type == "dual_axis"
-        ).phi
+        p.key: read_arc(mesh, positions, p.center_mm, L, p.axis_deg, thickness)
+        if reads_as_part(p.type, p.pattern)
+        else read_patch(mesh, positions, p.center_mm, L, p.axis_deg, p.type == "dual_axis").phi
         for p in tunable(codes)
     }
     used, tris = mid_surface(mesh)
@@ -281,6 +308,7 @@ def fold_part(
         bool(result.converged),
         solver,
         tol=tol,
+        unprintable=failed[0].detail if failed else None,
     )
 
 
@@ -337,7 +365,8 @@ def optimize(
     # with each other family first where it covers, and start from the closest (by rms)
     tried: list[dict[str, Any]] = [{"family": None, **_distance_json(current)}]
     start: tuple[str | None, FoldEval, Array] = (None, current, residual)
-    for label in alternative_families(calibration, patches):
+    others = alternative_families(calibration, patches) if current.distance.max_mm > tol else []
+    for label in others:  # (an open loop within the tolerance stops at once)
         prefer = label
         alt, alt_residual = evaluate(psi, None)
         tried.append({"family": label, **_distance_json(alt)})
@@ -345,11 +374,19 @@ def optimize(
             f"optimize 0: '{label}' first: max {alt.distance.max_mm:.3f} mm, "
             f"mean {alt.distance.mean_mm:.3f} mm ({alt.iterations} iterations)"
         )
-        if alt.distance.max_mm < chosen.distance.max_mm:
+        if alt.printable and alt.distance.max_mm < chosen.distance.max_mm:
             chosen = alt
-        if alt.distance.rms_mm < start[1].distance.rms_mm:
+        if alt.printable and alt.distance.rms_mm < start[1].distance.rms_mm:
             start = (label, alt, alt_residual)
     prefer, current, residual = start
+    if prefer is None:
+        # the open loop's most used family goes first where it covers: a step that moved some
+        # patches to another family would set patterns of two families side by side, whose
+        # ends need not keep 0.5 mm apart at the patch edge (lines stop 0.3 mm short of it,
+        # bars through the patch do not)
+        prefer = _most_used_family(calibration, patches)
+    # and the patches of that family stay within its reach
+    lo, hi = _family_bounds(calibration, patches, prefer, lo, hi)
     # a rim patch the outline leaves too little of has no caliper reading: it keeps its pattern
     readable = np.isfinite(residual)
     residual = np.where(readable, residual, 0.0)
@@ -386,9 +423,11 @@ def optimize(
                 f"({candidate.iterations} iterations)"
             )
             # every trial is a full fold: the result is the one closest by the max distance
-            if candidate.distance.max_mm < chosen.distance.max_mm:
+            if not candidate.printable:
+                progress(f"optimize {it}: step {alpha:g}: not printable: {candidate.unprintable}")
+            elif candidate.distance.max_mm < chosen.distance.max_mm:
                 chosen = candidate
-            if candidate.distance.rms_mm < current.distance.rms_mm:
+            if candidate.printable and candidate.distance.rms_mm < current.distance.rms_mm:
                 accepted = (trial, candidate, trial_residual)
                 break
             alpha /= 2
@@ -430,7 +469,7 @@ def optimize(
                 f"mm, mean {candidate.distance.mean_mm:.3f} mm ({candidate.iterations} "
                 f"iterations)"
             )
-            if candidate.distance.max_mm < chosen.distance.max_mm:
+            if candidate.printable and candidate.distance.max_mm < chosen.distance.max_mm:
                 chosen = candidate
                 improved = True
                 history.append(_record(len(history), chosen, alpha, started, "distance"))
@@ -456,6 +495,30 @@ def optimize(
         start_family=start[0],
         families_tried=tried,
     )
+
+
+def _family_bounds(
+    calibration: Calibration, patches: list[Patch], label: str | None, lo: Array, hi: Array
+) -> tuple[Array, Array]:
+    """``lo``, ``hi`` (requested phi per patch) narrowed to the reach of family ``label`` for
+    the patches it covers at their designed phi."""
+    if label is None or calibration.lookup is None:
+        return lo, hi
+    lo, hi = lo.copy(), hi.copy()
+    for i, p in enumerate(patches):
+        fams = calibration.lookup.families.get(p.type, ())
+        fam = next((f for f in fams if f.label == label), None)
+        if fam is not None and fam.covers(p.phi):
+            lo[i], hi[i] = max(lo[i], fam.phi_range[0]), min(hi[i], fam.phi_range[1])
+    return lo, hi
+
+
+def _most_used_family(calibration: Calibration, patches: list[Patch]) -> str | None:
+    """The label of the lookup family most of ``patches`` take at their designed phi."""
+    labels = [
+        fam.label for p in patches if (fam := calibration.lookup_pattern(p, p.phi)[1]) is not None
+    ]
+    return max(set(labels), key=labels.count) if labels else None
 
 
 def _record(

@@ -78,6 +78,23 @@ COARSE_CELL_MM = 2.0
 
 #: The 8x8 centring matrix N of Eq. 1.
 N8 = np.eye(8) - np.full((8, 8), 1.0 / 8.0)
+#: The hex's warp mode: the corners' signs of x y in the rest frame (vertex order of
+#: sim/mesh.py), unit length. No rest or target shape has a part along it (they are boxes).
+WARP_MODE = np.array([1.0, -1.0, 1.0, -1.0, 1.0, -1.0, 1.0, -1.0]) / np.sqrt(8.0)
+#: The weight of the warp mode in E (1 = the paper's |N X - T R^T|^2). One rotation per hex
+#: cannot follow a twist of the film: the hex warps (its corners' normal offsets go as x y),
+#: and the paper's E charges that warp ~(h / t)^2 times what the twist costs, so a fold across
+#: the grid's diagonal is up to 3.8x stiffer than one along it at 0.5 mm elements (sim/
+#: docs/simulation.md, "Grid anisotropy"). The twist's strain is carried by the other modes:
+#: at weight 0 a hex's energy no longer depends on the fold's direction, but the mode would
+#: be free (hourglass); 0.05 keeps it stiff enough and the anisotropy under 1.14x.
+WARP_WEIGHT = 0.05
+
+
+def weighted_centring(warp_weight: float) -> Array:
+    """The 8x8 metric M = N - (1 - warp_weight) b b^T of the element energy
+    |M^1/2 (X - T R^T)|^2 (b = :data:`WARP_MODE`; M = N for weight 1)."""
+    return np.asarray(N8 - (1.0 - warp_weight) * np.outer(WARP_MODE, WARP_MODE))
 
 
 #: Elements per block of the local step: a block's temporaries (about 30 arrays of 9 x block
@@ -243,7 +260,9 @@ class ShapeMatchingSolver:
     each piece): the one nearest the centre of the piece's bottom face.
     """
 
-    def __init__(self, model: Model, pin_weight: float = 1.0) -> None:
+    def __init__(
+        self, model: Model, pin_weight: float = 1.0, warp_weight: float = WARP_WEIGHT
+    ) -> None:
         t0 = time.perf_counter()
         mesh = model.mesh
         hexes = mesh.hexes
@@ -254,7 +273,11 @@ class ShapeMatchingSolver:
         w = model.weights
         rows = np.repeat(hexes, 8, axis=1).reshape(-1)
         cols = np.tile(hexes, (1, 8)).reshape(-1)
-        blocks = w[:, None, None] * N8[None, :, :]
+        if not 0.0 < warp_weight <= 1.0:
+            raise ValueError(f"warp_weight must be in (0, 1], got {warp_weight:g}")
+        #: 1 - the warp mode's weight: what the energy takes off |N X - T R^T|^2 along b
+        self.warp_relief = 1.0 - float(warp_weight)
+        blocks = w[:, None, None] * weighted_centring(warp_weight)[None, :, :]
         area = model.area
         if area is not None:  # the area term's quadratic part, w_a Q Q^T
             Q = area.inplane
@@ -304,6 +327,9 @@ class ShapeMatchingSolver:
             x -= rotated
             w = weights[block]
             energy += float(np.einsum("m,mai,mai->", w, x, x))
+            if self.warp_relief:  # the targets have no warp: b^T x is the corners' own
+                warp = np.einsum("a,mai->mi", WARP_MODE, x)
+                energy -= self.warp_relief * float(np.einsum("m,mi,mi->", w, warp, warp))
             R[block] = R_b
             np.multiply(rotated, w[:, None, None], out=weighted[block])
             if area is not None:
@@ -316,11 +342,15 @@ class ShapeMatchingSolver:
         _, _, weighted = self._evaluate(positions)
         x = self.centred_corners(positions, slice(None))
         w = np.where(self.weights > 0, self.weights, 1.0)
+        grad = x
+        if self.warp_relief:  # M x: the warp mode's part relieved
+            warp = np.einsum("a,mai->mi", WARP_MODE, x)
+            grad = x - self.warp_relief * WARP_MODE[None, :, None] * warp[:, None, :]
         area = self.model.area
         if area is not None:
             Q = area.inplane
-            x = x + np.einsum("mak,mbk,mbi->mai", Q, Q, x) * (area.weights / w)[:, None, None]
-        return np.asarray(x - weighted / w[:, None, None])
+            grad = grad + np.einsum("mak,mbk,mbi->mai", Q, Q, x) * (area.weights / w)[:, None, None]
+        return np.asarray(grad - weighted / w[:, None, None])
 
     def centred_corners(self, positions: Array, elements: slice | NDArray[np.int64]) -> Array:
         """(k, 8, 3) corner positions of ``elements`` about each element's centre, mm."""
@@ -411,7 +441,13 @@ class ShapeMatchingSolver:
             ratio = max(1, round(COARSE_CELL_MM / mesh.element_mm))
             self._coarse = CoarseSpace(self.hexes, mesh.column, mesh.n_vertices, ratio)
         Hc = self._coarse.assemble(
-            positions, self.weights, self.model.targets, self.pins, self.pin_weight, self.model.area
+            positions,
+            self.weights,
+            self.model.targets,
+            self.pins,
+            self.pin_weight,
+            self.model.area,
+            self.warp_relief,
         )
         # the rigid rotations about the pins are (nearly) free: a 1e-9 relative shift. A fresh
         # factor each time: it is small, and CHOLMOD's in-place refactorisation of this

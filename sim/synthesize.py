@@ -11,6 +11,7 @@ written, so a reader sees how much the transfer moved each value.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, Final
@@ -47,6 +48,13 @@ class FamilySpec:
 #: The shipped families, on the 10 mm reference patch (scaled with the calibration's patch size).
 #: Every member keeps every feature and gap >= 0.5 mm.
 DEFAULT_FAMILIES: Final[tuple[FamilySpec, ...]] = (
+    FamilySpec(
+        "one_axis",
+        "lines",
+        {"kind": "bars", "count": 1, "bar_width_mm": 0.5, "params": {"line_pitch_mm": 10.0}},
+        "params.line_pitch_mm",
+        (14.0, 12.0, 10.0, 8.5, 7.0, 6.0, 5.0, 4.0, 3.4),  # closer lines fold more
+    ),
     FamilySpec(
         "one_axis",
         "1 short bar",
@@ -153,7 +161,7 @@ def synthesize(
     for spec in specs:
         curve = transfer_curve(rows, spec.ptype)
         template = scale_lengths(spec.template, scale, spec.vary)
-        samples: list[tuple[float, float, float, float]] = []
+        samples: list[tuple[float, float, float, float, float]] = []
         for value in (round(v * scale, 4) for v in spec.values_10mm):
             probe = with_field(template, spec.vary, value)
             if min_feature_mm(probe, patch_size_mm) < MIN_FEATURE_MM - 1e-9:
@@ -167,11 +175,21 @@ def synthesize(
             )
             if samples and mapped <= samples[-1][1]:
                 break  # the family saturates here: keep value -> phi invertible
-            samples.append((value, mapped, reading.phi, reading.width_mm))
+            part = math.nan
+            if spec.ptype == "one_axis":  # the bend in a part, shifted as the coupon's was
+                arc, tile_converged = simulator.simulate_tile(pattern, material)
+                part = arc + (mapped - reading.phi)
+                progress(
+                    f"synthesize {spec.label} {spec.vary} {value:g} mm: phi {part:.4f} in a part"
+                    f"{'' if tile_converged else ' (not converged)'}"
+                )
+                if samples and not part > samples[-1][4]:
+                    break  # keep value -> phi_part invertible too
+            samples.append((value, mapped, reading.phi, reading.width_mm, part))
         if len(samples) < 2:
             progress(f"synthesize {spec.label}: fewer than two usable members, left out")
             continue
-        values, phis, sims, chords = (tuple(c) for c in zip(*samples, strict=True))
+        values, phis, sims, chords, parts = (tuple(c) for c in zip(*samples, strict=True))
         families.append(
             Family(
                 spec.ptype,
@@ -183,6 +201,7 @@ def synthesize(
                 sims,
                 chords,
                 components(with_field(template, spec.vary, values[0]), patch_size_mm),
+                phi_part=parts if spec.ptype == "one_axis" else None,
             )
         )
     return families

@@ -28,7 +28,10 @@ def pattern_text(pattern: Mapping[str, Any] | None) -> str:
         return f"none, {clamp_text}" if clamp_text else "none"
     width = pattern.get("bar_width_mm")
     parts: list[str] = []
-    if kind == "bars":
+    lines = kind == "bars" and "line_pitch_mm" in params
+    if lines:  # bars every pitch, phased to run on across patches (phase_lines)
+        parts.append(f"lines {_mm(width)} wide every {_mm(params['line_pitch_mm'])}")
+    elif kind == "bars":
         parts.append(f"{pattern.get('count', 3)} x {_mm(width)}")
         if pattern.get("length_mm") is not None:
             parts.append(f"{_mm(pattern['length_mm'])} long")
@@ -43,7 +46,9 @@ def pattern_text(pattern: Mapping[str, Any] | None) -> str:
         if "count" in params:
             parts.append(f"{params['count']} x {params['count']}")
     offset = params.get("offset_mm")
-    if offset:  # moved onto the film the outline keeps (place_on_film)
+    if offset and lines:
+        parts.append(f"phase {_mm(offset[0])}")
+    elif offset:  # moved onto the film the outline keeps (place_on_film)
         parts.append(f"moved {_mm(offset[0])} along the axis, {_mm(offset[1])} across")
     if clamp_text:
         parts.append(clamp_text)

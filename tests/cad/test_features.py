@@ -14,6 +14,7 @@ from shrinkfold.cad import (
     DashedBars,
     FilmSheet,
     IslandArray,
+    Lines,
     ParallelBars,
     build_sheet,
     export_sheet,
@@ -212,6 +213,17 @@ def test_dashed_bars_and_island_array_are_the_layout_patterns() -> None:
         IslandArray(10.0, edge=0.7, pitch=1.0)
     with pytest.raises(ShrinkfoldError, match=r"'params.gap_mm' 0.2 mm is below"):
         DashedBars(10.0, 0.8, dash=1.0, gap=0.2)
+
+
+def test_lines_are_the_layout_pattern() -> None:
+    lines = Lines(10.0, 0.5, pitch=4.0, phase=1.2, axis_deg=30.0, thickness=0.1)
+    params = {"line_pitch_mm": 4.0, "offset_mm": [1.2, 0.0]}
+    pattern = Pattern("bars", "bottom", 0.5, count=1, params=params)
+    area = patch_pattern(Patch(0, 0, (0, 0), "one_axis", 30.0, 0.15, "up", pattern=pattern), 10.0)
+    assert lines.volume == pytest.approx(area.area() * 0.1, rel=1e-9)
+    assert len(lines.solids()) == len(area.decompose()) >= 3
+    with pytest.raises(ShrinkfoldError, match=r"CAD bars: .*leaves 0.2 mm between 0.5 mm lines"):
+        Lines(10.0, 0.5, pitch=0.7)
 
 
 def test_family_sheet_volumes_are_layout_areas_times_thickness() -> None:

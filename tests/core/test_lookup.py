@@ -52,7 +52,13 @@ def test_the_hole_below_table_2_gets_a_printable_family(ptype: str, phi: float) 
     pattern = CAL.pattern_for(_patch(ptype, phi))
     assert pattern.kind != "none"
     assert (pattern.bar_width_mm or 0) >= MIN_FEATURE_MM
-    assert pattern.length_mm is not None or pattern.arm_length_mm is not None or pattern.count < 3
+    family = (
+        pattern.length_mm is not None
+        or pattern.arm_length_mm is not None
+        or pattern.count < 3
+        or bool(set(pattern.params) - {"offset_mm"})  # dashed bars, lines
+    )
+    assert family, f"the paper's pattern, not a family's: {pattern}"
 
 
 @given(st.floats(0.0625, 0.313))
@@ -69,13 +75,30 @@ def test_every_one_axis_phi_gets_a_pattern_whose_predicted_phi_is_close(phi: flo
     if fam is None:
         assert pattern.kind == "none"
         return
-    predicted = fam.phi[0] if phi < fam.phi[0] else min(phi, fam.phi[-1])
+    part = fam.choice_phi  # what the choice matched: the bend in a part where known
+    predicted = part[0] if phi < part[0] else min(phi, part[-1])
     assert abs(predicted - phi) <= max(reachable, 1e-6) + 1e-9
     layout = layout_from_codes(
         Codes(10.0, (Patch(0, 0, (5, 5), "one_axis", 0.0, phi, "up", pattern=pattern),))
     )
     for region in layout.resin["bottom"]:
         assert region.polygons  # printable geometry exists
+
+
+def test_the_gentle_cylinder_gets_a_bar_through_the_patch() -> None:
+    """phi 0.145 (R 12 mm at 10 mm patches): a bar through the patch, which spreads the bend as
+    the target's arc; one short bar's coupon reads that phi too, but tiled it folds the part to
+    R 20 mm. Below one 0.5 mm bar's reach in a part, lines."""
+    pattern = CAL.pattern_for(_patch("one_axis", 0.145))
+    assert pattern.kind == "bars" and pattern.length_mm is None and pattern.count == 1
+    gentler = CAL.pattern_for(_patch("one_axis", 0.13))
+    assert gentler.line_pitch_mm is not None and 10.0 < gentler.line_pitch_mm < 14.0
+    lines = next(f for f in CAL.lookup.families["one_axis"] if f.label == "lines")  # type: ignore[union-attr]
+    short = next(f for f in CAL.lookup.families["one_axis"] if f.label == "1 short bar")  # type: ignore[union-attr]
+    # in a part the short bar bends less than its coupon reads; the lines about as much
+    assert short.phi_part is not None and lines.phi_part is not None
+    assert max(c - p for c, p in zip(short.phi, short.phi_part, strict=True)) > 0.02
+    assert max(abs(c - p) for c, p in zip(lines.phi, lines.phi_part, strict=True)) < 0.04
 
 
 def test_ties_prefer_fewer_features() -> None:

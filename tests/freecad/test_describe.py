@@ -46,3 +46,11 @@ def test_pattern_text_names_every_family_and_its_parameters() -> None:
     clamped = {"kind": "cross", "side": "bottom", "bar_width_mm": 0.5, "params": {"clamp_mm": 6.4}}
     assert text(clamped) == "cross (bottom): arms 0.5 mm wide, clamp 6.4 mm both sides"
     assert text({"kind": "none", "params": {"clamp_mm": 4}}) == "none, clamp 4 mm both sides"
+    lines = {
+        "kind": "bars",
+        "side": "bottom",
+        "bar_width_mm": 0.5,
+        "count": 1,
+        "params": {"line_pitch_mm": 8.5, "offset_mm": [-2.33, 0.0]},
+    }
+    assert text(lines) == "bars (bottom): lines 0.5 mm wide every 8.5 mm, phase -2.33 mm"

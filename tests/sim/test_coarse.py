@@ -66,7 +66,13 @@ def test_coarse_hessian_is_the_galerkin_product(
     x = x + 0.01 * np.random.default_rng(noise_seed).normal(size=x.shape)
     space = space_of(solver, ratio)
     Hc = space.assemble(
-        x, solver.weights, solver.model.targets, solver.pins, solver.pin_weight, solver.model.area
+        x,
+        solver.weights,
+        solver.model.targets,
+        solver.pins,
+        solver.pin_weight,
+        solver.model.area,
+        solver.warp_relief,
     )
     corners = x[solver.hexes] - x[solver.hexes].mean(axis=1, keepdims=True)
     H = HessianAssembler(solver.L, solver.hexes).assemble(

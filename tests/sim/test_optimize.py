@@ -95,7 +95,12 @@ def test_loop_lowers_the_distance_and_records_both(small_bowl) -> None:  # type:
     assert result.best.tol == result.open_loop.tol == settings.tol < settings.trial_tol
     assert result.best.converged and result.open_loop.converged
     rms = [h["hausdorff_rms_mm"] for h in result.history if h["phase"] == "phi"]
-    assert rms[0] == pytest.approx(result.open_loop.distance.rms_mm, abs=0.01)
+    # the phi phase starts from the family closest by rms: the open loop's or another's
+    start = next(t for t in result.families_tried if t["family"] == result.start_family)
+    assert rms[0] == pytest.approx(start["hausdorff_rms_mm"], abs=0.01)
+    assert start["hausdorff_rms_mm"] == min(t["hausdorff_rms_mm"] for t in result.families_tried)
+    if result.start_family is None:
+        assert rms[0] == pytest.approx(result.open_loop.distance.rms_mm, abs=0.01)
     assert all(b < a for a, b in itertools.pairwise(rms))  # accepted = better
     # the distance phase starts from the best fold by the max and accepts only a lower max
     later = [h["hausdorff_max_mm"] for h in result.history if h["phase"] == "distance"]
@@ -182,3 +187,21 @@ def test_family_alternatives_are_the_other_covering_families(small_bowl) -> None
         for p in preferred.patches:
             if p.key in keys and fam.covers(p.phi):
                 assert p.pattern is not None and p.pattern.kind == fam.template["kind"]
+
+
+def test_the_preferred_family_keeps_its_patches_within_its_reach() -> None:
+    from shrinkfold.sim.optimize import _family_bounds
+
+    from shrinkfold.calibration import load_calibration
+    from shrinkfold.codes import Patch
+
+    cal = load_calibration()
+    inside = Patch(0, 0, (5.0, 5.0), "one_axis", 30.0, 0.15, "up")
+    outside = Patch(0, 1, (15.0, 5.0), "one_axis", 30.0, 0.125, "up")
+    dual = Patch(0, 2, (25.0, 5.0), "dual_axis", 0.0, 0.09, "up")
+    lo, hi = np.zeros(3), np.full(3, 1.0)
+    lo2, hi2 = _family_bounds(cal, [inside, outside, dual], "1 bar", lo, hi)
+    bar = next(f for f in cal.lookup.families["one_axis"] if f.label == "1 bar")  # type: ignore[union-attr]
+    assert (lo2[0], hi2[0]) == bar.phi_range  # it covers 0.15: held to its reach
+    assert (lo2[1], hi2[1]) == (0.0, 1.0) and (lo2[2], hi2[2]) == (0.0, 1.0)  # the others are free
+    assert _family_bounds(cal, [inside], None, lo[:1], hi[:1]) == (lo[:1], hi[:1])
