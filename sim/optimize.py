@@ -500,12 +500,15 @@ def optimize(
 def _family_bounds(
     calibration: Calibration, patches: list[Patch], label: str | None, lo: Array, hi: Array
 ) -> tuple[Array, Array]:
-    """``lo``, ``hi`` (requested phi per patch) narrowed to the reach of family ``label`` for
-    the patches it covers at their designed phi."""
+    """``lo``, ``hi`` (requested phi per patch) narrowed to the reach of the one-axis family
+    ``label`` for the patches it covers at their designed phi. (One-axis only: that is where
+    lines, which stop short of the patch edge, meet bars that do not.)"""
     if label is None or calibration.lookup is None:
         return lo, hi
     lo, hi = lo.copy(), hi.copy()
     for i, p in enumerate(patches):
+        if p.type != "one_axis":
+            continue
         fams = calibration.lookup.families.get(p.type, ())
         fam = next((f for f in fams if f.label == label), None)
         if fam is not None and fam.covers(p.phi):
