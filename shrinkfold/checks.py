@@ -174,6 +174,8 @@ def _continues(a: Patch, b: Patch, patch_size: float) -> bool:
         and pb.length_mm is None
         and pa.dashes is None  # dashes stop short of the patch edge: they never run on
         and pb.dashes is None
+        and pa.line_pitch_mm is None  # nor do lines (0.3 mm short: judged like any pattern)
+        and pb.line_pitch_mm is None
         and pa.side == pb.side
     )
     if not same:

@@ -178,7 +178,7 @@ def with_clamp(pattern: Pattern, clamp_mm: float | None) -> Pattern:
     return replace(pattern, params=params)
 
 
-def _validate_lines(pattern: Pattern) -> None:
+def _validate_lines(pattern: Pattern, patch_size_mm: float | None) -> None:
     """The rules of bars drawn as lines (``params.line_pitch_mm``; docs/patterns.md).
 
     Raises:
@@ -196,10 +196,19 @@ def _validate_lines(pattern: Pattern) -> None:
             f"lines ('params.{LINE_PITCH_PARAM}') run through the whole patch: no "
             f"'length_mm', 'params.dash_mm' or 'params.gap_mm'"
         )
-    if pitch - width < MIN_FEATURE_MM - _FAMILY_TOL_MM:
+    # along the grid a line at a patch edge moves inside by up to half its width
+    gap = pitch - 1.5 * width
+    if gap < MIN_FEATURE_MM - _FAMILY_TOL_MM:
         raise ValueError(
-            f"field 'params.{LINE_PITCH_PARAM}' {pitch:g} mm leaves {pitch - width:g} mm between "
-            f"{width:g} mm lines; gaps must be >= {MIN_FEATURE_MM} mm"
+            f"field 'params.{LINE_PITCH_PARAM}' {pitch:g} mm leaves {gap:g} mm between "
+            f"{width:g} mm lines (pitch - 1.5 width: a line at a patch edge moves inside by up "
+            f"to half its width); gaps must be >= {MIN_FEATURE_MM} mm"
+        )
+    if patch_size_mm is not None and pitch > math.sqrt(2.0) * patch_size_mm + _FAMILY_TOL_MM:
+        raise ValueError(
+            f"field 'params.{LINE_PITCH_PARAM}' {pitch:g} mm is wider than the "
+            f"{math.sqrt(2.0) * patch_size_mm:.4g} mm diagonal of the patch (its phase would "
+            f"move the lines off it)"
         )
 
 
@@ -300,7 +309,7 @@ def validate_pattern(pattern: Pattern, patch_size_mm: float | None) -> None:
         if isinstance(count, bool) or not isinstance(count, int) or not 1 <= count <= MAX_BARS:
             raise ValueError(f"field 'count' must be 1, 2 or {MAX_BARS} bars, got {count!r}")
         if LINE_PITCH_PARAM in pattern.params:
-            _validate_lines(pattern)
+            _validate_lines(pattern, L)
         given = [k for k in DASH_PARAMS if k in pattern.params]
         if len(given) == 1:
             raise ValueError(

@@ -211,12 +211,13 @@ class PatternLookup:
     patch_size_mm: float
     families: Mapping[str, tuple[Family, ...]]
 
-    def sim_slope(self, ptype: str, phi: float) -> float:
+    def sim_slope(self, ptype: str, phi: float, part: bool = False) -> float:
         """d phi_sim / d phi at ``phi``: how the simulator's reading moves with the mapped phi
         (every family of a type shares the one transfer map, so their samples are pooled);
-        1 outside the samples, where the map is a shift."""
-        if self.families[ptype] and all(f.phi_part is not None for f in self.families[ptype]):
-            return 1.0  # phi_part is the simulator's own figure, shifted: slope 1
+        1 outside the samples, where the map is a shift, and for a pattern read as the bend in
+        a part (``part``: ``phi_part`` is the simulator's own reading, shifted)."""
+        if part:  # phi_part is the simulator's own reading, shifted: slope 1
+            return 1.0
         pairs = sorted(
             {(a, b) for f in self.families[ptype] for a, b in zip(f.phi, f.phi_sim, strict=True)}
         )

@@ -171,8 +171,26 @@ def read_arc(
     if n_st < 5 or np.any(counts == 0):
         return math.nan
     mids = 0.5 * (positions[lo[inside]] + positions[hi[inside]])
+    # each station's point at along = 0 of a straight-line fit along the axis: at an oblique
+    # axis a station's vertices lie unevenly along it, and their plain mean zigzags
+    a_in = along[inside]
+
+    def sums(values: Array) -> Array:
+        return np.asarray(np.bincount(which, weights=values, minlength=n_st), dtype=np.float64)
+
+    s_a, s_aa = sums(a_in), sums(a_in * a_in)
+    det = counts * s_aa - s_a * s_a
+    safe = np.where(np.abs(det) > 1e-12, det, 1.0)
     curve = np.stack(
-        [np.bincount(which, weights=mids[:, i], minlength=n_st) / counts for i in range(3)], axis=1
+        [
+            np.where(
+                np.abs(det) > 1e-12,
+                (s_aa * sums(mids[:, i]) - s_a * sums(a_in * mids[:, i])) / safe,
+                sums(mids[:, i]) / counts,
+            )
+            for i in range(3)
+        ],
+        axis=1,
     )
     b = np.bincount(which, weights=b_in, minlength=n_st) / counts
     # a patch the outline clips is read over the part of it the film keeps (as the mapper read

@@ -13,8 +13,9 @@ bilinear hat functions phi_c of the rest (x, y):
 
 A rotation per node (rather than three translations per node and vertex layer) carries the
 through-thickness shear of a bent film, so the coarse space does not lock in bending.
-H_c = P^T H P is assembled element by element (P_e^T H_e P_e, H_e = w (N (x) I_3 - B B^T) with
-B the projected twist factors), summed per coarse cell, and factorised (6 dofs per node: 16k
+H_c = P^T H P is assembled element by element (P_e^T H_e P_e, H_e = w (M (x) I_3 - B B^T) with
+B the projected twist factors and M the warp-weighted centring of sim/solver.py, whose b b^T
+part joins B), summed per coarse cell, and factorised (6 dofs per node: 16k
 dofs for a 100 mm film at 2 mm, against 360k for the full Hessian). The preconditioner is the
 additive two-level one, H0^-1 = L^-1 + P H_c^-1 P^T: symmetric positive definite, one fine
 CHOLMOD solve plus two sparse products with the hats and a small coarse solve per step.

@@ -163,8 +163,8 @@ class CouponSimulator:
 
     def _lines_mesh(self, pattern: Pattern) -> tuple[HexMesh, tuple[float, float]]:
         """The coupon of a lines pattern (pitch p) and the centre to read it at: L across the
-        axis, as every coupon, and k p along it (k = ceil(L / p) lines, p / 2 from each edge), so
-        every line has the film around it a part gives it (at p = L / 3 the Table 2 coupon)."""
+        axis, as every coupon, and k p along it (k = max(3, ceil(3 L / p)) lines, p / 2 from each
+        edge), so that every line read has the film a part gives it on both sides."""
         from shrinkfold.codes import FilmSettings
         from shrinkfold.layout import line_phase
 

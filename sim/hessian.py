@@ -1,12 +1,16 @@
 """The projected Hessian of the shape-matching energy: a Newton-type preconditioner.
 
-Per element E_i(X) = w |N X - T R^T|^2 with R the rotation of M = (N X)^T T's polar
-decomposition, so E_i = w (|N X|^2 + |T|^2 - 2 ||M||_*) (T is centred). The nuclear norm's
+Per element E_i(X) = w |N X - T R^T|^2 (Eq. 1; with the warp weight of sim/solver.py the first
+term is X^T M X, M = N - (1 - weight) b b^T, which L carries: T has no part along b, so nothing
+below changes) with R the rotation of M = (N X)^T T's polar decomposition, so
+E_i = w (|N X|^2 + |T|^2 - 2 ||M||_*) (T is centred). The nuclear norm's
 Hessian is zero except on the three twist directions Q_ij = (u_i v_j^T - u_j v_i^T) / sqrt 2 of
 M = U S V^T, where it is 2 / (s_i + s_j). Through dM = dX^T T a twist is the displacement
 g_ij = T Q_ij^T (8 x 3), so
 
-    H_i / 2 = w (N (x) I_3 - sum_ij c_ij g_ij g_ij^T),  c_ij = 2 / (s_i + s_j).
+    H_i / 2 = w (N (x) I_3 - sum_ij c_ij g_ij g_ij^T),  c_ij = 2 / (s_i + s_j)
+
+(N (x) I_3 is taken from L, so it is the warp-weighted metric).
 
 The second term is what a local/global step lacks: it cancels most of L's stiffness in the
 bending modes, which is why a thin film folds so slowly under L^-1 alone. It can make H_i

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import json
 import time
+from collections import Counter
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -212,7 +213,7 @@ def sensitivity(calibration: Calibration, patch: Patch, psi: float) -> float:
     """d phi (simulated) / d psi at ``psi``: the lookup's transfer map between the simulator's
     phi and the (measurement-mapped) phi the patterns are chosen by."""
     assert calibration.lookup is not None
-    return calibration.lookup.sim_slope(patch.type, psi)
+    return calibration.lookup.sim_slope(patch.type, psi, reads_as_part(patch.type, patch.pattern))
 
 
 def alternative_families(calibration: Calibration, patches: list[Patch]) -> list[str]:
@@ -380,11 +381,15 @@ def optimize(
             start = (label, alt, alt_residual)
     prefer, current, residual = start
     if prefer is None:
-        # the open loop's most used family goes first where it covers: a step that moved some
-        # patches to another family would set patterns of two families side by side, whose
-        # ends need not keep 0.5 mm apart at the patch edge (lines stop 0.3 mm short of it,
-        # bars through the patch do not)
-        prefer = _most_used_family(calibration, patches)
+        # the open loop's most used one-axis family goes first where it covers: a step that
+        # moved some patches to another family would set patterns of two families side by
+        # side, whose ends need not keep 0.5 mm apart at the patch edge (lines stop 0.3 mm
+        # short of it, bars through the patch do not); only where that leaves the open loop's
+        # own codes, the fold every step is compared with
+        most = _most_used_family(calibration, patches)
+        if most is not None and codes_for(codes, calibration, dict(zip(keys, design.tolist(),
+                                          strict=True)), most) == current.codes:  # fmt: skip
+            prefer = most
     # and the patches of that family stay within its reach
     lo, hi = _family_bounds(calibration, patches, prefer, lo, hi)
     # a rim patch the outline leaves too little of has no caliper reading: it keeps its pattern
@@ -517,11 +522,17 @@ def _family_bounds(
 
 
 def _most_used_family(calibration: Calibration, patches: list[Patch]) -> str | None:
-    """The label of the lookup family most of ``patches`` take at their designed phi."""
+    """The label of the lookup family most of the one-axis ``patches`` take at their designed
+    phi (ties: the first label in sorted order)."""
     labels = [
-        fam.label for p in patches if (fam := calibration.lookup_pattern(p, p.phi)[1]) is not None
+        fam.label
+        for p in patches
+        if p.type == "one_axis" and (fam := calibration.lookup_pattern(p, p.phi)[1]) is not None
     ]
-    return max(set(labels), key=labels.count) if labels else None
+    if not labels:
+        return None
+    counts = Counter(labels)
+    return min(counts, key=lambda label: (-counts[label], label))
 
 
 def _record(

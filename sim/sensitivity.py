@@ -1,6 +1,6 @@
 """Sensitivities of the fold to each patch's pattern, through the prefactored solver.
 
-At a converged fold x* the gradient G(x, w) = sum_e w_e S_e^T r_e vanishes, r_e = N x_e - T_e R_e^T
+At a converged fold x* the gradient G(x, w) = sum_e w_e S_e^T r_e vanishes, r_e = M x_e - T_e R_e^T
 plus the area term's part (G is half of dE/dx; the rotations' and the area projections' own
 derivatives drop out because each is optimal; the area weight is proportional to w_e). A pattern
 parameter psi_p moves the weights w_e of the resin elements its patch covers (their covered share,

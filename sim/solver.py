@@ -1,11 +1,13 @@
 """Shape-matching solver (paper Eq. 1-2): L-BFGS (default) or Anderson acceleration.
 
-E(V) = sum_i w_i || N V_i - N V'_i ||^2, N = I_8 - 1/8, where V'_i is element i's target shape
-rotated onto it (the projection), plus the in-plane area term of :mod:`shrinkfold.sim.area` when
-the model has a Poisson's ratio (a projection too, so everything below holds for it). Local
-step: the best-fit rotation of every element at once (batched polar iteration). Global step: one
-sparse SPD solve with the matrix L = sum_i w_i S_i^T N S_i (+ the area term's w_a Q Q^T),
-factorised once (CHOLMOD with a fill-reducing ordering, scipy's SuperLU as the fallback).
+E(V) = sum_i w_i || M^1/2 (V_i - V'_i) ||^2, M = N - (1 - WARP_WEIGHT) b b^T with N = I_8 - 1/8
+(Eq. 1's centring) and b the hex's warp mode (see WARP_WEIGHT; WARP_WEIGHT = 1 is Eq. 1), where
+V'_i is element i's target shape rotated onto it (the projection), plus the in-plane area term
+of :mod:`shrinkfold.sim.area` when the model has a Poisson's ratio (a projection too, so
+everything below holds for it). Local step: the best-fit rotation of every element at once
+(batched polar iteration). Global step: one sparse SPD solve with the matrix
+L = sum_i w_i S_i^T M S_i (+ the area term's w_a Q Q^T), factorised once (CHOLMOD with a
+fill-reducing ordering, scipy's SuperLU as the fallback).
 
 Plain local/global iteration barely folds a thin film (bending is the softest mode), so Anderson
 acceleration of the fixed-point map x -> global(local(x)) was the core; a step is accepted only if
@@ -87,7 +89,9 @@ WARP_MODE = np.array([1.0, -1.0, 1.0, -1.0, 1.0, -1.0, 1.0, -1.0]) / np.sqrt(8.0
 #: the grid's diagonal is up to 3.8x stiffer than one along it at 0.5 mm elements (sim/
 #: docs/simulation.md, "Grid anisotropy"). The twist's strain is carried by the other modes:
 #: at weight 0 a hex's energy no longer depends on the fold's direction, but the mode would
-#: be free (hourglass); 0.05 keeps it stiff enough and the anisotropy under 1.14x.
+#: be free (hourglass); 0.05 keeps it stiff enough and the anisotropy under 1.14x. M acts on
+#: the corner index, so the in-plane x y modes (a hex's own in-plane bend, its keystone) are
+#: relieved alike: weighting the normal component alone would make M depend on the rotation.
 WARP_WEIGHT = 0.05
 
 

@@ -222,7 +222,7 @@ def test_lines_are_the_layout_pattern() -> None:
     area = patch_pattern(Patch(0, 0, (0, 0), "one_axis", 30.0, 0.15, "up", pattern=pattern), 10.0)
     assert lines.volume == pytest.approx(area.area() * 0.1, rel=1e-9)
     assert len(lines.solids()) == len(area.decompose()) >= 3
-    with pytest.raises(ShrinkfoldError, match=r"CAD bars: .*leaves 0.2 mm between 0.5 mm lines"):
+    with pytest.raises(ShrinkfoldError, match=r"CAD bars: .*leaves -0.05 mm between 0.5 mm lines"):
         Lines(10.0, 0.5, pitch=0.7)
 
 

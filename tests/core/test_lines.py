@@ -99,7 +99,8 @@ def test_phased_lines_pass_the_printing_checks(axis: float) -> None:
     ("pattern", "message"),
     [
         (Pattern("bars", "bottom", 0.5, count=3, params={"line_pitch_mm": 6.0}), "count"),
-        (_lines(0.8), "leaves 0.3 mm"),
+        (_lines(0.8), "leaves 0.05 mm"),
+        (_lines(14.2), "wider than the 14.14 mm diagonal"),
         (
             Pattern("bars", "bottom", 0.5, count=1, length_mm=5.0, params={"line_pitch_mm": 6.0}),
             "whole patch",

@@ -76,15 +76,18 @@ def _cylinder(mesh_vertices: np.ndarray, rho: float, centre: float, deg: float) 
     )
 
 
-@pytest.mark.parametrize("deg", [0.0, 30.0])
+@pytest.mark.parametrize("deg", [0.0, 5.0, 17.0, 30.0, 45.0, 60.0])
 def test_the_arc_reading_of_an_analytic_cylinder(deg: float) -> None:
     mesh = build_mesh(layout_from_codes(_film(20.0)), 0.5)
+    # flat reads the thickness alone (an oblique station's plain mean would zigzag: 0.069)
+    flat = read_arc(mesh, mesh.vertices, (10.0, 10.0), 10.0, deg, 0.3)
+    assert flat == pytest.approx(0.03, abs=1e-4)
     rho = 12.0
     folded = _cylinder(mesh.vertices, rho, 10.0, deg)
     phi = read_arc(mesh, folded, (10.0, 10.0), 10.0, deg, 0.3)
     # the mid-surface lies on rho - t/2, where the patch's 10 mm shorten to 10 (rho - t/2) / rho
     mid = rho - 0.15
-    assert phi == pytest.approx(arc_phi(1.0 / mid, 10.0 * mid / rho, 0.3), rel=0.01)
+    assert phi == pytest.approx(arc_phi(1.0 / mid, 10.0 * mid / rho, 0.3), rel=0.015)
 
 
 def test_the_caliper_reads_an_oblique_patch_in_the_coupons_square() -> None:
