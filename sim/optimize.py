@@ -17,6 +17,10 @@ r_p = phi_p(fold) - phi_design_p read by the caliper on the folded part:
   distance to the target falls (each trial one warm-started solve of the new layout's model),
   psi clamped to what the calibration covers. The rms, not the max: a max is set by one corner
   and jumps between corners from step to step; the rms follows the whole shape;
+* distance phase: then Gauss-Newton on the fold's distances to the target themselves, with the
+  fold's own sensitivities (sim/sensitivity.py), over each patch's requested phi and each
+  two-sided clamp's edge (the metric control the mapper set; docs/patterns.md), in one trust
+  region, a step kept only if it lowers the max distance;
 * stop: the tolerance on the max distance, the iteration cap, or no step that helps -- and the
   result says which, with the figure reached. Every trial is a full fold, so the result is the
   one of all folds the loop made that is closest to the target by the max distance.
@@ -31,7 +35,7 @@ from __future__ import annotations
 import json
 import time
 from collections import Counter
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -42,7 +46,11 @@ from shrinkfold.sim.mesh import HexMesh, build_mesh
 from shrinkfold.sim.metrics import Distance, closest_points, fold_distance
 from shrinkfold.sim.model import Material, build_model
 from shrinkfold.sim.output import mid_surface
-from shrinkfold.sim.sensitivity import fold_sensitivities, weight_derivatives
+from shrinkfold.sim.sensitivity import (
+    clamp_weight_derivatives,
+    fold_sensitivities,
+    weight_derivatives,
+)
 from shrinkfold.sim.solver import HESSIAN_AUTO, ShapeMatchingSolver, State
 from shrinkfold.sim.stage import (
     align_rigid,
@@ -62,10 +70,17 @@ from shrinkfold.codes import NO_PATTERN, Codes, Patch, pattern_json
 from shrinkfold.errors import ShrinkfoldError, atomic_write_bytes, atomic_write_text
 from shrinkfold.layout import attach_clamps, layout_from_codes, phase_lines, place_on_film
 from shrinkfold.lookup import reads_as_part
+from shrinkfold.rules import MIN_FEATURE_MM, PATTERN_CLEARANCE_MM
 
 Array = NDArray[np.float64]
 Key = tuple[int, int]
 Progress = Callable[[str], None]
+
+
+#: A clamp's edge enters the distance phase in this unit (mm): the phi trust region of 0.02
+#: then lets an edge move by up to 0.5 mm a step. The bowl reached 1.711 / 1.715 / 1.694 mm
+#: with 25 / 50 / 100 mm (1.834 with the phi alone), the gentle bowl 1.784 / - / 1.807 (1.798).
+CLAMP_UNIT_MM = 25.0
 
 
 @dataclass(frozen=True)
@@ -119,6 +134,8 @@ class FoldEval:
     solver: ShapeMatchingSolver | None = field(default=None, compare=False, repr=False)
     #: the requested phi of the tunable patches this fold was made with
     psi: Array | None = field(default=None, compare=False, repr=False)
+    #: the requested clamp edges (mm) of the clamped patches, None: the open loop's
+    clamps: Array | None = field(default=None, compare=False, repr=False)
     #: the gradient tolerance it was solved to
     tol: float = 1e-6
     #: the first printing check its layout fails (resin on the film, features and gaps of
@@ -167,7 +184,9 @@ class OptimizeResult:
     def to_json(self) -> dict[str, Any]:
         return {
             "method": "Levenberg-Marquardt on per-patch caliper phi, Jacobian from the lookup's "
-            "transfer map with Broyden updates, steps accepted on the rms distance to the target",
+            "transfer map with Broyden updates, steps accepted on the rms distance to the target; "
+            "then Gauss-Newton on the distances over the requested phi and the clamps' edges, "
+            "with the fold's own sensitivities, steps accepted on the max distance",
             "tolerance_mm": round(self.tolerance_mm, 4),
             "reached_tolerance": self.reached,
             "stop": self.stop_reason,
@@ -187,26 +206,33 @@ def tunable(codes: Codes) -> list[Patch]:
 
 
 def codes_for(
-    codes: Codes, calibration: Calibration, psi: Mapping[Key, float], prefer: str | None = None
+    codes: Codes,
+    calibration: Calibration,
+    psi: Mapping[Key, float],
+    prefer: str | None = None,
+    clamps: Mapping[Key, float] | None = None,
 ) -> Codes:
     """``codes`` with each tunable patch's pattern chosen for its requested phi ``psi`` (the
-    family ``prefer`` first where it covers)."""
+    family ``prefer`` first where it covers), and each two-sided clamp at its edge in
+    ``clamps`` (mm; default: the edge ``codes`` gives it)."""
     if calibration.lookup is None:
         raise ShrinkfoldError(
             f"--optimize: calibration '{calibration.name}' has no pattern lookup; "
             f"make one with shrinkfold calibrate --synthesize"
         )
     out = []
-    clamps: dict[Key, float] = {}
+    edges: dict[Key, float] = {}
     for p in codes.patches:
         if p.key in psi:
             edge = p.pattern.clamp_mm if p.pattern is not None else None
+            if clamps is not None and p.key in clamps:
+                edge = clamps[p.key]
             if edge:  # the metric control's clamp stays; refitted to the new pattern's gaps
-                clamps[p.key] = edge
+                edges[p.key] = edge
             p = replace(p, pattern=calibration.lookup_pattern(p, psi[p.key], prefer)[0])
         out.append(p)
     lined = phase_lines(codes.with_patches(out), psi.keys())
-    return attach_clamps(place_on_film(lined, psi.keys()), clamps)
+    return attach_clamps(place_on_film(lined, psi.keys()), edges)
 
 
 def sensitivity(calibration: Calibration, patch: Patch, psi: float) -> float:
@@ -340,16 +366,26 @@ def optimize(
 
     prefer: str | None = None
 
-    def evaluate(psi: Array, warm: FoldEval | None) -> tuple[FoldEval, Array]:
-        ev = fold_part(
-            codes_for(codes, calibration, dict(zip(keys, psi.tolist(), strict=True)), prefer),
+    # the two-sided clamps the mapper set for the metric: the distance phase moves their edges
+    clamp_keys = [p.key for p in patches if p.pattern is not None and p.pattern.clamp_mm]
+    clamp_start = np.array([float(codes.patch(*k).pattern.clamp_mm) for k in clamp_keys])  # type: ignore[union-attr, arg-type]
+    clamp_lo = np.full(len(clamp_keys), MIN_FEATURE_MM)
+    clamp_hi = np.full(len(clamp_keys), codes.patch_size_mm - PATTERN_CLEARANCE_MM)
+
+    def codes_with(psi: Array, edges: Array | None) -> Codes:
+        return codes_for(
+            codes,
             calibration,
-            material,
-            target,
-            settings,
-            warm,
+            dict(zip(keys, psi.tolist(), strict=True)),
+            prefer,
+            None if edges is None else dict(zip(clamp_keys, edges.tolist(), strict=True)),
         )
-        ev = replace(ev, psi=psi.copy())
+
+    def evaluate(
+        psi: Array, warm: FoldEval | None, edges: Array | None = None
+    ) -> tuple[FoldEval, Array]:
+        ev = fold_part(codes_with(psi, edges), calibration, material, target, settings, warm)
+        ev = replace(ev, psi=psi.copy(), clamps=None if edges is None else edges.copy())
         return ev, np.array([ev.phi[k] for k in keys]) - design
 
     def polished(ev: FoldEval) -> FoldEval:
@@ -357,7 +393,7 @@ def optimize(
         if ev.tol <= settings.tol:
             return ev
         fine = fold_part(ev.codes, calibration, material, target, settings, ev, settings.tol)
-        return replace(fine, psi=ev.psi)
+        return replace(fine, psi=ev.psi, clamps=ev.clamps)
 
     psi = design.copy()
     current, residual = evaluate(psi, None)
@@ -443,10 +479,12 @@ def optimize(
         history.append(_record(it, current, alpha, started))
         progress(_line(it, current, settings.max_iterations))
 
-    def codes_at(values: Array) -> Codes:
-        return codes_for(codes, calibration, dict(zip(keys, values.tolist(), strict=True)), prefer)
-
-    # phase 2: Gauss-Newton on the distances themselves, with the fold's own sensitivities
+    # phase 2: Gauss-Newton on the distances themselves, with the fold's own sensitivities,
+    # over each patch's requested phi and each clamp's edge (in units of CLAMP_UNIT_MM, so one
+    # trust region bounds both)
+    n_psi = len(keys)
+    v_lo = np.concatenate([lo, clamp_lo / CLAMP_UNIT_MM])
+    v_hi = np.concatenate([hi, clamp_hi / CLAMP_UNIT_MM])
     for it in range(1, settings.distance_steps + 1):
         if chosen.distance.max_mm <= tol:
             break
@@ -454,21 +492,36 @@ def optimize(
         # the sensitivities hold at a converged fold
         base = chosen = polished(chosen)
         assert base.psi is not None
-        d, J = distance_jacobian(base, codes_at, base.psi, keys, target)
+        base_edges = clamp_start if base.clamps is None else base.clamps
+        base_psi = base.psi
+
+        def codes_at(values: Array, edges: Array = base_edges) -> Codes:
+            return codes_with(values, edges)
+
+        def codes_at_edges(edges: Array, psi: Array = base_psi) -> Codes:
+            return codes_with(psi, edges)
+
+        extra = clamp_weight_derivatives(
+            base.mesh, base.solver.weights, codes_at_edges, base_edges, clamp_keys
+        ) if base.solver is not None and clamp_keys else []  # fmt: skip
+        d, J = distance_jacobian(base, codes_at, base.psi, keys, target, extra)
+        J[:, n_psi:] *= CLAMP_UNIT_MM
         scale = float(d.max())
         r = d**2 / scale
         A = 2.0 * (d / scale)[:, None] * J
         normal = A.T @ A
-        damping = 1e-3 * np.diag(np.diag(normal)) + 1e-9 * np.eye(len(keys))
+        damping = 1e-3 * np.diag(np.diag(normal)) + 1e-9 * np.eye(len(normal))
         step = -np.linalg.solve(normal + damping, A.T @ r)
         # a trust region in phi: the fold answers a pattern change linearly only over a few
         # hundredths (measured: the predicted and re-solved distance changes agree to 10-50 %
         # at 0.003-0.01)
         step *= min(1.0, settings.distance_trust / max(float(np.abs(step).max()), 1e-12))
+        base_v = np.concatenate([base.psi, base_edges / CLAMP_UNIT_MM])
         alpha, improved = 1.0, False
         while alpha >= settings.min_step:
-            trial = np.clip(base.psi + alpha * step, lo, hi)
-            candidate, _ = evaluate(trial, base)
+            trial = np.clip(base_v + alpha * step, v_lo, v_hi)
+            trial_edges = trial[n_psi:] * CLAMP_UNIT_MM if clamp_keys else None
+            candidate, _ = evaluate(trial[:n_psi], base, trial_edges)
             progress(
                 f"optimize distance {it}: step {alpha:g}: max {candidate.distance.max_mm:.3f} "
                 f"mm, mean {candidate.distance.mean_mm:.3f} mm ({candidate.iterations} "
@@ -483,6 +536,9 @@ def optimize(
         if not improved:
             reason = "no distance step lowers the max distance"
             break
+    else:
+        if settings.distance_steps and chosen.distance.max_mm > tol:
+            reason = "iteration cap"
     # the figures reported side by side are both of converged folds
     same = chosen is open_loop
     chosen = polished(chosen)
@@ -557,6 +613,7 @@ def distance_jacobian(
     psi: Array,
     keys: list[Key],
     target: tuple[Array, NDArray[np.int64]],
+    extra: Sequence[tuple[NDArray[np.int64], Array]] = (),
 ) -> tuple[Array, Array]:
     """(d, J): both sides of the distance between the aligned fold and the target -- every
     mid-surface vertex's distance to the target, then every target vertex's to the fold (mm),
@@ -570,7 +627,7 @@ def distance_jacobian(
     used, tris = mid_surface(ev.mesh)
     aligned = ev.distance.aligned
     R, _ = align_rigid(ev.positions[used], aligned)
-    dweights = weight_derivatives(ev.mesh, ev.solver.weights, codes_at, psi, keys)
+    dweights = weight_derivatives(ev.mesh, ev.solver.weights, codes_at, psi, keys) + list(extra)
     dx = np.einsum("ij,pkj->pki", R, fold_sensitivities(ev.solver, ev.positions, dweights)[:, used])
     closest, d_fold = closest_points(target[0], target[1], aligned)
     normal = (aligned - closest) / np.maximum(d_fold, 1e-12)[:, None]

@@ -54,10 +54,20 @@ def patch_shares(mesh: HexMesh, codes: Codes, key: Key) -> tuple[NDArray[np.int6
     share of each one's cell the patch's (clipped) pattern covers, its two-sided clamp
     included (on this side the mesh's fill is their union)."""
     patch = codes.patch(*key)
-    L = codes.patch_size_mm
     if patch.pattern is None or patch.pattern.kind == "none":
         return np.zeros(0, dtype=np.int64), np.zeros(0)
-    kind = RESIN_BOTTOM if patch.pattern.side == "bottom" else RESIN_TOP
+    return side_shares(mesh, codes, key, patch.pattern.side or "bottom")
+
+
+def side_shares(
+    mesh: HexMesh, codes: Codes, key: Key, side: str
+) -> tuple[NDArray[np.int64], Array]:
+    """(elements, share): the resin elements on ``side`` (``"top"`` / ``"bottom"``) in patch
+    ``key``'s square and the share of each one's cell its resin there covers: the two-sided
+    clamp, with the pattern where the pattern is on that side."""
+    patch = codes.patch(*key)
+    L = codes.patch_size_mm
+    kind = RESIN_BOTTOM if side == "bottom" else RESIN_TOP
     hx, hy = cell_edges(mesh)
     x0, y0 = mesh.origin
     centre = x0 + (mesh.column[:, 0] + 0.5) * hx, y0 + (mesh.column[:, 1] + 0.5) * hy
@@ -70,7 +80,11 @@ def patch_shares(mesh: HexMesh, codes: Codes, key: Key) -> tuple[NDArray[np.int6
     if not len(elements):
         return elements, np.zeros(0)
     film = film_section(codes)
-    polygons = polygons_of(patch_pattern(patch, L, film) + patch_clamp(patch, L, film))
+    resin = patch_clamp(patch, L, film)
+    pattern = patch.pattern
+    if pattern is not None and pattern.kind != "none" and pattern.side == side:
+        resin = patch_pattern(patch, L, film) + resin
+    polygons = polygons_of(resin)
     cols = mesh.column[elements]
     ix = np.unique(cols[:, 0])
     iy = np.unique(cols[:, 1])
@@ -113,6 +127,57 @@ def weight_derivatives(
             derivative = (share - share0) / step
             break
         # w_e = volume x stiffness x fill, so dw/dpsi = w_e / fill_e x dshare/dpsi
+        safe = np.where(fills[elements] > 0, fills[elements], 1.0)
+        out.append((elements, weights[elements] / safe * derivative))
+    return out
+
+
+#: Step of a clamp's edge for the geometric derivative of the covered shares, mm.
+CLAMP_STEP_MM: float = 0.1
+
+
+def clamp_weight_derivatives(
+    mesh: HexMesh,
+    weights: Array,
+    codes_at: Callable[[Array], Codes],
+    edges: Array,
+    keys: Sequence[Key],
+) -> list[tuple[NDArray[np.int64], Array]]:
+    """Per clamped patch: (elements, dw/dedge) of the resin elements its two-sided clamp
+    covers on both sides, per mm of the clamp's edge.
+
+    Args:
+        mesh: the folded part's mesh (its fills are the shares at ``edges``).
+        weights: (m,) the model's weights.
+        codes_at: edges -> the codes with each clamp fitted to its requested edge
+            (:func:`~shrinkfold.layout.attach_clamps` may move it; the step is the edge it
+            really moved by).
+        edges: (Q,) requested clamp edges, mm.
+        keys: the Q patches.
+    """
+    base = codes_at(edges)
+    fills = mesh.fills
+    out = []
+    for q, key in enumerate(keys):
+        before = base.patch(*key).pattern
+        sides = [side_shares(mesh, base, key, side) for side in ("bottom", "top")]
+        elements = np.concatenate([e for e, _ in sides])
+        share0 = np.concatenate([sh for _, sh in sides])
+        derivative = np.zeros(len(elements))
+        for step in (CLAMP_STEP_MM, -CLAMP_STEP_MM):
+            moved = edges.copy()
+            moved[q] += step
+            codes = codes_at(moved)
+            after = codes.patch(*key).pattern
+            if before is None or after is None or before.kind != after.kind:
+                continue
+            moved_by = (after.clamp_mm or 0.0) - (before.clamp_mm or 0.0)
+            if not before.clamp_mm or not after.clamp_mm or abs(moved_by) < 1e-9:
+                continue
+            share = np.concatenate([side_shares(mesh, codes, key, side)[1] for side in
+                                    ("bottom", "top")])  # fmt: skip
+            derivative = (share - share0) / moved_by
+            break
         safe = np.where(fills[elements] > 0, fills[elements], 1.0)
         out.append((elements, weights[elements] / safe * derivative))
     return out

@@ -205,3 +205,37 @@ def test_the_preferred_family_keeps_its_patches_within_its_reach() -> None:
     assert (lo2[0], hi2[0]) == bar.phi_range  # it covers 0.15: held to its reach
     assert (lo2[1], hi2[1]) == (0.0, 1.0) and (lo2[2], hi2[2]) == (0.0, 1.0)  # the others are free
     assert _family_bounds(cal, [inside], None, lo[:1], hi[:1]) == (lo[:1], hi[:1])
+
+
+def test_requested_clamp_edges_move_the_clamps() -> None:
+    _, codes = load_source(ROOT / "designs" / "bowl.py", BuildOptions())
+    calibration, _ = resolve_calibration(codes, None)
+    codes = resolve_patterns(codes, calibration, "bowl")
+    edges = {p.key: p.pattern.clamp_mm for p in codes.patches if p.pattern and p.pattern.clamp_mm}
+    psi = {p.key: p.phi for p in tunable(codes)}
+    smaller = {k: max(0.5, e - 1.5) for k, e in edges.items()}  # type: ignore[operator]
+    moved = codes_for(codes, calibration, psi, clamps=smaller)
+    same = codes_for(codes, calibration, psi)
+    for a, b in zip(moved.patches, same.patches, strict=True):
+        assert a.pattern is not None and b.pattern is not None
+        assert a.pattern.clamp_mm is not None and b.pattern.clamp_mm is not None
+        assert a.pattern.clamp_mm < b.pattern.clamp_mm  # refitted near the request, smaller
+        assert abs(a.pattern.clamp_mm - smaller[a.key]) <= 3.0
+
+
+def test_the_distance_phase_moves_the_clamps() -> None:
+    # the full bowl (every patch clamped), no phi phase: one distance step over the requested
+    # phi and the clamps' edges must lower the max distance, and move some clamp
+    _, codes = load_source(ROOT / "designs" / "bowl.py", BuildOptions())
+    mapping = current()
+    calibration, _ = resolve_calibration(codes, None)
+    codes = resolve_patterns(codes, calibration, "bowl")
+    target = (mapping.surface.vertices, mapping.surface.faces)
+    settings = OptimizeSettings(max_iterations=0, distance_steps=1, tolerance_mm=0.0)
+    result = optimize(codes, calibration, target, settings, lambda _: None)
+    assert result.best.distance.max_mm < result.open_loop.distance.max_mm
+    assert result.history[-1]["phase"] == "distance"
+    # the fold kept was made with requested clamp edges other than the mapper's
+    start = np.array([p.pattern.clamp_mm for p in tunable(codes) if p.pattern], dtype=float)
+    assert result.best.clamps is not None and len(result.best.clamps) == len(start) == 9
+    assert np.abs(result.best.clamps - start).max() > 0.01

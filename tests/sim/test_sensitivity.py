@@ -6,7 +6,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from shrinkfold.sim.mesh import RESIN_BOTTOM, build_mesh
+from shrinkfold.sim.mesh import RESIN_BOTTOM, RESIN_TOP, build_mesh
 from shrinkfold.sim.model import Model, build_model
 from shrinkfold.sim.sensitivity import fold_sensitivities, patch_shares
 from shrinkfold.sim.solver import HESSIAN_AUTO, ShapeMatchingSolver, State
@@ -66,3 +66,37 @@ def test_patch_shares_are_the_mesh_fills_at_the_same_pattern() -> None:
     elements, share = patch_shares(mesh, codes, (0, 0))
     assert len(elements) == int((mesh.kind == RESIN_BOTTOM).sum())
     assert share == pytest.approx(mesh.fills[elements])
+
+
+@pytest.mark.parametrize("dual", [False, True])
+def test_clamp_derivative_is_the_fill_change_of_a_moved_clamp(dual: bool) -> None:
+    # a 10 mm coupon with a cross (or bars) on the bottom and a two-sided clamp: the derivative
+    # of the covered shares by the clamp's edge against the fills of a mesh built with the clamp
+    # 0.1 mm larger (edges inside cells: 4.3 mm -> the square's sides at 2.85 / 7.15 mm)
+    from shrinkfold.sim.sensitivity import clamp_weight_derivatives
+
+    from shrinkfold.layout import attach_clamps
+
+    base = coupon(0.6, dual=dual, size=10.0)
+
+    def codes_at(edges: np.ndarray):  # type: ignore[no-untyped-def]
+        return attach_clamps(base, {(0, 0): float(edges[0])})
+
+    edge, step = 4.3, 0.1
+    mesh = build_mesh(layout_from_codes(codes_at(np.array([edge]))), 0.5)
+    moved = build_mesh(layout_from_codes(codes_at(np.array([edge + step]))), 0.5)
+    model = build_model(mesh, MATERIAL)
+    [(elements, dw)] = clamp_weight_derivatives(
+        mesh, model.weights, codes_at, np.array([edge]), [(0, 0)]
+    )
+    share_rate = dw * mesh.fills[elements] / model.weights[elements]  # d share / d edge, 1/mm
+    # the same resin element of the moved mesh: same column and kind
+    index = {(int(c[0]), int(c[1]), int(k)): e for e, (c, k) in
+             enumerate(zip(moved.column, moved.kind, strict=True))}  # fmt: skip
+    change = np.array([
+        moved.fills[index[(int(mesh.column[e, 0]), int(mesh.column[e, 1]), int(mesh.kind[e]))]]
+        - mesh.fills[e] for e in elements
+    ])  # fmt: skip
+    assert {int(k) for k in mesh.kind[elements[share_rate != 0]]} == {RESIN_BOTTOM, RESIN_TOP}
+    assert np.abs(change).max() > 0.05  # the clamp's edge cells do fill
+    assert share_rate * step == pytest.approx(change, abs=0.02)
