@@ -95,6 +95,15 @@ def side_shares(
     return elements, np.asarray(share, dtype=np.float64)
 
 
+def _weight_rate(
+    weights: Array, fills: Array, elements: NDArray[np.int64], share_rate: Array
+) -> Array:
+    """dw/dp of ``elements`` from the rate of their covered share: w_e = volume x stiffness x
+    fill, so dw/dp = w_e / fill_e x dshare/dp."""
+    safe = np.where(fills[elements] > 0, fills[elements], 1.0)
+    return np.asarray(weights[elements] / safe * share_rate)
+
+
 def weight_derivatives(
     mesh: HexMesh,
     weights: Array,
@@ -126,9 +135,7 @@ def weight_derivatives(
             _, share = patch_shares(mesh, codes, key)
             derivative = (share - share0) / step
             break
-        # w_e = volume x stiffness x fill, so dw/dpsi = w_e / fill_e x dshare/dpsi
-        safe = np.where(fills[elements] > 0, fills[elements], 1.0)
-        out.append((elements, weights[elements] / safe * derivative))
+        out.append((elements, _weight_rate(weights, fills, elements, derivative)))
     return out
 
 
@@ -178,8 +185,7 @@ def clamp_weight_derivatives(
                                     ("bottom", "top")])  # fmt: skip
             derivative = (share - share0) / moved_by
             break
-        safe = np.where(fills[elements] > 0, fills[elements], 1.0)
-        out.append((elements, weights[elements] / safe * derivative))
+        out.append((elements, _weight_rate(weights, fills, elements, derivative)))
     return out
 
 
