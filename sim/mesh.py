@@ -175,10 +175,11 @@ def covered_share(
     xs: NDArray[np.float64],
     ys: NDArray[np.float64],
     h: tuple[float, float],
+    samples: int = COVERAGE_SAMPLES,
 ) -> NDArray[np.float64]:
     """(len(ys), len(xs)) share of each cell (centres xs, ys; edges h) inside the polygons,
-    from COVERAGE_SAMPLES^2 sub-cell centres."""
-    n = COVERAGE_SAMPLES
+    from ``samples``^2 sub-cell centres."""
+    n = samples
     offsets = (np.arange(n) + 0.5) / n - 0.5
     fx = (xs[:, None] + offsets[None, :] * h[0]).reshape(-1)
     fy = (ys[:, None] + offsets[None, :] * h[1]).reshape(-1)

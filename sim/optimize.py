@@ -78,8 +78,8 @@ Progress = Callable[[str], None]
 
 
 #: A clamp's edge enters the distance phase in this unit (mm): the phi trust region of 0.02
-#: then lets an edge move by up to 0.5 mm a step. The bowl reached 1.711 / 1.715 / 1.694 mm
-#: with 25 / 50 / 100 mm (1.834 with the phi alone), the gentle bowl 1.784 / - / 1.807 (1.798).
+#: then lets an edge move by up to 0.5 mm a step. In 8 steps the bowl reached 1.629 mm with
+#: 25 mm, and stopped at 1.750 after 3 with 50 mm (1.834 with the phi alone).
 CLAMP_UNIT_MM = 25.0
 
 
@@ -97,8 +97,11 @@ class OptimizeSettings:
         hessian_every: the solves' L-BFGS preconditioner (ShapeMatchingSolver.solve; default
             the two-level Newton-type inverse, refreshed when the steps cost twice as much).
         distance_steps: Gauss-Newton steps on the fold's distance to the target at most, after
-            the caliper-phi loop (sim/sensitivity.py; 0 = none).
-        distance_trust: the largest change of any patch's requested phi in one such step.
+            the caliper-phi loop (sim/sensitivity.py; 0 = none). The bowl's max, with the clamps'
+            edges among the variables, went 1.834 -> 1.757 / 1.629 / 1.541 / 1.540 mm in 4 / 8
+            / 12 / 14 steps (61 / 82 / 111 / 128 s): 12 keeps its loop within 2 minutes.
+        distance_trust: the largest change of any patch's requested phi (or clamp edge over
+            CLAMP_UNIT_MM) in one such step.
         trial_tol: the solves' gradient tolerance for the trial folds. 1e-4 moves a fold's
             distances by under 0.01 mm and its caliper phi by under 0.0003 against 1e-6 and
             takes the gentle bowl's loop 123 -> 80 s; the fold the loop keeps, the open-loop
@@ -113,7 +116,7 @@ class OptimizeSettings:
     solver_iterations: int = 3000
     min_step: float = 0.25
     hessian_every: int = HESSIAN_AUTO
-    distance_steps: int = 4
+    distance_steps: int = 12
     distance_trust: float = 0.02
     trial_tol: float = 1e-4
     tol: float = 1e-6
@@ -134,7 +137,8 @@ class FoldEval:
     solver: ShapeMatchingSolver | None = field(default=None, compare=False, repr=False)
     #: the requested phi of the tunable patches this fold was made with
     psi: Array | None = field(default=None, compare=False, repr=False)
-    #: the requested clamp edges (mm) of the clamped patches, None: the open loop's
+    #: the requested clamp edges (mm) of the clamped curved patches, None: the mapper's (every
+    #: fold of the phi phase)
     clamps: Array | None = field(default=None, compare=False, repr=False)
     #: the gradient tolerance it was solved to
     tol: float = 1e-6
@@ -501,9 +505,10 @@ def optimize(
         def codes_at_edges(edges: Array, psi: Array = base_psi) -> Codes:
             return codes_with(psi, edges)
 
+        assert base.solver is not None
         extra = clamp_weight_derivatives(
             base.mesh, base.solver.weights, codes_at_edges, base_edges, clamp_keys
-        ) if base.solver is not None and clamp_keys else []  # fmt: skip
+        )
         d, J = distance_jacobian(base, codes_at, base.psi, keys, target, extra)
         J[:, n_psi:] *= CLAMP_UNIT_MM
         scale = float(d.max())
@@ -512,9 +517,9 @@ def optimize(
         normal = A.T @ A
         damping = 1e-3 * np.diag(np.diag(normal)) + 1e-9 * np.eye(len(normal))
         step = -np.linalg.solve(normal + damping, A.T @ r)
-        # a trust region in phi: the fold answers a pattern change linearly only over a few
-        # hundredths (measured: the predicted and re-solved distance changes agree to 10-50 %
-        # at 0.003-0.01)
+        # a trust region in phi (and in clamp edge / CLAMP_UNIT_MM): the fold answers a pattern
+        # change linearly only over a few hundredths (measured: the predicted and re-solved
+        # distance changes agree to 10-50 % at 0.003-0.01)
         step *= min(1.0, settings.distance_trust / max(float(np.abs(step).max()), 1e-12))
         base_v = np.concatenate([base.psi, base_edges / CLAMP_UNIT_MM])
         alpha, improved = 1.0, False
@@ -527,7 +532,11 @@ def optimize(
                 f"mm, mean {candidate.distance.mean_mm:.3f} mm ({candidate.iterations} "
                 f"iterations)"
             )
-            if candidate.printable and candidate.distance.max_mm < chosen.distance.max_mm:
+            # a clamp attach_clamps could not fit near its request is dropped: never taken
+            lost = [k for k in clamp_keys if not _clamp_of(candidate.codes, k)]
+            if lost:
+                progress(f"optimize distance {it}: step {alpha:g}: loses the clamp of {lost[0]}")
+            elif candidate.printable and candidate.distance.max_mm < chosen.distance.max_mm:
                 chosen = candidate
                 improved = True
                 history.append(_record(len(history), chosen, alpha, started, "distance"))
@@ -537,7 +546,7 @@ def optimize(
             reason = "no distance step lowers the max distance"
             break
     else:
-        if settings.distance_steps and chosen.distance.max_mm > tol:
+        if settings.distance_steps:
             reason = "iteration cap"
     # the figures reported side by side are both of converged folds
     same = chosen is open_loop
@@ -556,6 +565,12 @@ def optimize(
         start_family=start[0],
         families_tried=tried,
     )
+
+
+def _clamp_of(codes: Codes, key: Key) -> float | None:
+    """The clamp edge (mm) of patch ``key`` in ``codes``, None without one."""
+    pattern = codes.patch(*key).pattern
+    return pattern.clamp_mm if pattern is not None else None
 
 
 def _family_bounds(
@@ -617,10 +632,11 @@ def distance_jacobian(
 ) -> tuple[Array, Array]:
     """(d, J): both sides of the distance between the aligned fold and the target -- every
     mid-surface vertex's distance to the target, then every target vertex's to the fold (mm),
-    as the Hausdorff figures are two-sided -- and their derivatives (k, P) with respect to each
-    patch's requested phi, from the fold's own sensitivities (sim/sensitivity.py: one solve with
-    the prefactored Hessian per patch). The alignment is held; closest points slide (a target
-    vertex follows its nearest fold vertex)."""
+    as the Hausdorff figures are two-sided -- and their derivatives (k, P + Q) with respect to
+    each patch's requested phi and to the Q parameters whose weight derivatives are ``extra``
+    (a clamp's edge: per mm), from the fold's own sensitivities (sim/sensitivity.py: one solve
+    with the prefactored Hessian per parameter). The alignment is held; closest points slide
+    (a target vertex follows its nearest fold vertex)."""
     from scipy.spatial import cKDTree
 
     assert ev.solver is not None

@@ -21,7 +21,13 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
-from shrinkfold.sim.mesh import RESIN_BOTTOM, RESIN_TOP, HexMesh, covered_share
+from shrinkfold.sim.mesh import (
+    FILM,
+    RESIN_BOTTOM,
+    RESIN_TOP,
+    HexMesh,
+    covered_share,
+)
 from shrinkfold.sim.solver import ShapeMatchingSolver
 
 from shrinkfold.codes import Codes, Patch
@@ -32,6 +38,8 @@ Key = tuple[int, int]
 
 #: Step in the requested phi for the geometric derivative of the covered shares.
 FILL_STEP: float = 0.003
+#: The two resin sides, in the order the clamp's derivative lists their elements.
+SIDES = ("bottom", "top")
 
 
 def cell_edges(mesh: HexMesh) -> tuple[float, float]:
@@ -56,7 +64,7 @@ def patch_shares(mesh: HexMesh, codes: Codes, key: Key) -> tuple[NDArray[np.int6
     patch = codes.patch(*key)
     if patch.pattern is None or patch.pattern.kind == "none":
         return np.zeros(0, dtype=np.int64), np.zeros(0)
-    return side_shares(mesh, codes, key, patch.pattern.side or "bottom")
+    return side_shares(mesh, codes, key, patch.pattern.side or "top")
 
 
 def side_shares(
@@ -64,7 +72,7 @@ def side_shares(
 ) -> tuple[NDArray[np.int64], Array]:
     """(elements, share): the resin elements on ``side`` (``"top"`` / ``"bottom"``) in patch
     ``key``'s square and the share of each one's cell its resin there covers: the two-sided
-    clamp, with the pattern where the pattern is on that side."""
+    clamp, with the pattern where the pattern is on that side (the mesh's own sampling)."""
     patch = codes.patch(*key)
     L = codes.patch_size_mm
     kind = RESIN_BOTTOM if side == "bottom" else RESIN_TOP
@@ -139,8 +147,46 @@ def weight_derivatives(
     return out
 
 
-#: Step of a clamp's edge for the geometric derivative of the covered shares, mm.
-CLAMP_STEP_MM: float = 0.1
+#: Share samples per cell edge for a clamp's derivative, and its step in rows of them (each
+#: side of the square moves by that many rows). A sampled share changes only when a side
+#: crosses a row: with the mesh's 4 samples a 0.1 mm step read 0 at 31 of 40 edges and 2.5x
+#: the area's rate at the other 9. 32 samples and 4 rows: a side moves 0.0625 mm at 0.5 mm
+#: cells (an edge step of 0.125 mm, which attach_clamps' 0.001 mm rounding keeps exact).
+CLAMP_SAMPLES: int = 32
+CLAMP_STEP_ROWS: int = 4
+
+
+def _square_columns(mesh: HexMesh, codes: Codes, key: Key) -> NDArray[np.int64]:
+    """(c, 2) the film's cell columns (ix, iy) whose centres lie in patch ``key``'s square."""
+    patch = codes.patch(*key)
+    L = codes.patch_size_mm
+    hx, hy = cell_edges(mesh)
+    x0, y0 = mesh.origin
+    cols = np.unique(mesh.column[mesh.kind == FILM], axis=0)
+    cx, cy = x0 + (cols[:, 0] + 0.5) * hx, y0 + (cols[:, 1] + 0.5) * hy
+    inside = (np.abs(cx - patch.center_mm[0]) < L / 2) & (np.abs(cy - patch.center_mm[1]) < L / 2)
+    return np.asarray(cols[inside], dtype=np.int64)
+
+
+def _column_shares(
+    mesh: HexMesh, codes: Codes, key: Key, side: str, cols: NDArray[np.int64]
+) -> Array:
+    """(c,) share of each cell column ``cols`` that patch ``key``'s resin on ``side`` covers
+    (its clamp, with its pattern where the pattern is on that side), CLAMP_SAMPLES a side."""
+    patch = codes.patch(*key)
+    L = codes.patch_size_mm
+    film = film_section(codes)
+    resin = patch_clamp(patch, L, film)
+    pattern = patch.pattern
+    if pattern is not None and pattern.kind != "none" and pattern.side == side:
+        resin = patch_pattern(patch, L, film) + resin
+    hx, hy = cell_edges(mesh)
+    x0, y0 = mesh.origin
+    ix, iy = np.unique(cols[:, 0]), np.unique(cols[:, 1])
+    xs = np.asarray(x0 + (ix + 0.5) * hx, dtype=np.float64)
+    ys = np.asarray(y0 + (iy + 0.5) * hy, dtype=np.float64)
+    grid = covered_share(polygons_of(resin), xs, ys, (hx, hy), CLAMP_SAMPLES)
+    return np.asarray(grid[np.searchsorted(iy, cols[:, 1]), np.searchsorted(ix, cols[:, 0])])
 
 
 def clamp_weight_derivatives(
@@ -150,8 +196,15 @@ def clamp_weight_derivatives(
     edges: Array,
     keys: Sequence[Key],
 ) -> list[tuple[NDArray[np.int64], Array]]:
-    """Per clamped patch: (elements, dw/dedge) of the resin elements its two-sided clamp
-    covers on both sides, per mm of the clamp's edge.
+    """Per clamped patch: (elements, dw/dedge) of the resin elements of both sides in its
+    square, per mm of its two-sided clamp's edge.
+
+    The rate of each cell's covered share is the central difference over a step that moves each
+    side of the square by CLAMP_STEP_ROWS rows of CLAMP_SAMPLES share samples (one-sided where
+    the other way changes the pattern or loses the clamp; zero where neither way moves the
+    clamp), over every cell of the square: a cell the resin barely touches has no resin
+    element (the mesh's fills take COVERAGE_SAMPLES), and its rate goes to the nearest cell
+    that has one, so the covered area's rate is kept whatever the edge's phase to the cells.
 
     Args:
         mesh: the folded part's mesh (its fills are the shares at ``edges``).
@@ -162,30 +215,51 @@ def clamp_weight_derivatives(
         edges: (Q,) requested clamp edges, mm.
         keys: the Q patches.
     """
+    from scipy.spatial import cKDTree
+
     base = codes_at(edges)
     fills = mesh.fills
+    step = 2 * CLAMP_STEP_ROWS * min(cell_edges(mesh)) / CLAMP_SAMPLES
     out = []
     for q, key in enumerate(keys):
         before = base.patch(*key).pattern
-        sides = [side_shares(mesh, base, key, side) for side in ("bottom", "top")]
-        elements = np.concatenate([e for e, _ in sides])
-        share0 = np.concatenate([sh for _, sh in sides])
-        derivative = np.zeros(len(elements))
-        for step in (CLAMP_STEP_MM, -CLAMP_STEP_MM):
+        cols = _square_columns(mesh, base, key)
+        moves: list[tuple[float, Codes]] = []
+        for sign in (1.0, -1.0):
             moved = edges.copy()
-            moved[q] += step
+            moved[q] += sign * step
             codes = codes_at(moved)
             after = codes.patch(*key).pattern
             if before is None or after is None or before.kind != after.kind:
                 continue
-            moved_by = (after.clamp_mm or 0.0) - (before.clamp_mm or 0.0)
-            if not before.clamp_mm or not after.clamp_mm or abs(moved_by) < 1e-9:
+            if not before.clamp_mm or not after.clamp_mm:
                 continue
-            share = np.concatenate([side_shares(mesh, codes, key, side)[1] for side in
-                                    ("bottom", "top")])  # fmt: skip
-            derivative = (share - share0) / moved_by
-            break
-        out.append((elements, _weight_rate(weights, fills, elements, derivative)))
+            if abs(after.clamp_mm - before.clamp_mm) > 1e-9:
+                moves.append((after.clamp_mm - before.clamp_mm, codes))
+        if len(moves) == 1:  # one-sided: the base is the other point
+            moves.append((0.0, base))
+        all_elements: list[NDArray[np.int64]] = []
+        all_rates: list[Array] = []
+        for side in SIDES:
+            elements, _ = side_shares(mesh, base, key, side)
+            if not len(elements):
+                continue
+            rate = np.zeros(len(elements))
+            if len(moves) == 2 and len(cols):
+                (a, codes_a), (b, codes_b) = moves
+                cell_rate = (
+                    _column_shares(mesh, codes_a, key, side, cols)
+                    - _column_shares(mesh, codes_b, key, side, cols)
+                ) / (a - b)
+                live = np.flatnonzero(cell_rate)
+                # each cell's rate to the resin element of its column, or the nearest one's
+                _, nearest = cKDTree(mesh.column[elements]).query(cols[live])
+                np.add.at(rate, nearest, cell_rate[live])
+            all_elements.append(elements)
+            all_rates.append(rate)
+        elements = np.concatenate(all_elements) if all_elements else np.zeros(0, np.int64)
+        rate = np.concatenate(all_rates) if all_rates else np.zeros(0)
+        out.append((elements, _weight_rate(weights, fills, elements, rate)))
     return out
 
 
@@ -194,7 +268,9 @@ def fold_sensitivities(
     positions: Array,
     dweights: Sequence[tuple[NDArray[np.int64], Array]],
 ) -> Array:
-    """(P, n, 3) dx*/dpsi_p of every vertex (mm per unit phi), at the converged ``positions``.
+    """(P, n, 3) dx*/dp of every vertex for each parameter p whose weight derivatives are in
+    ``dweights`` (mm per unit of p: per unit phi, per mm of a clamp's edge), at the converged
+    ``positions``.
 
     The exact Hessian (the projected one changes compressed resin elements enough to make the
     derivatives several times off); where the fold is not a stable minimum it is indefinite,

@@ -235,7 +235,12 @@ def test_the_distance_phase_moves_the_clamps() -> None:
     result = optimize(codes, calibration, target, settings, lambda _: None)
     assert result.best.distance.max_mm < result.open_loop.distance.max_mm
     assert result.history[-1]["phase"] == "distance"
-    # the fold kept was made with requested clamp edges other than the mapper's
-    start = np.array([p.pattern.clamp_mm for p in tunable(codes) if p.pattern], dtype=float)
+    # the fold kept was made with requested clamp edges other than the mapper's, and its
+    # codes carry clamps that moved
+    clamped = [p for p in tunable(codes) if p.pattern and p.pattern.clamp_mm]
+    start = np.array([p.pattern.clamp_mm for p in clamped], dtype=float)  # type: ignore[union-attr]
     assert result.best.clamps is not None and len(result.best.clamps) == len(start) == 9
     assert np.abs(result.best.clamps - start).max() > 0.01
+    printed = [result.codes.patch(*p.key).pattern for p in clamped]
+    assert any(q is not None and q.clamp_mm != p.pattern.clamp_mm for p, q in  # type: ignore[union-attr]
+               zip(clamped, printed, strict=True))  # fmt: skip

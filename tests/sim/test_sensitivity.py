@@ -68,35 +68,30 @@ def test_patch_shares_are_the_mesh_fills_at_the_same_pattern() -> None:
     assert share == pytest.approx(mesh.fills[elements])
 
 
-@pytest.mark.parametrize("dual", [False, True])
-def test_clamp_derivative_is_the_fill_change_of_a_moved_clamp(dual: bool) -> None:
-    # a 10 mm coupon with a cross (or bars) on the bottom and a two-sided clamp: the derivative
-    # of the covered shares by the clamp's edge against the fills of a mesh built with the clamp
-    # 0.1 mm larger (edges inside cells: 4.3 mm -> the square's sides at 2.85 / 7.15 mm)
+@pytest.mark.parametrize("edge", [3.2, 4.2, 4.3, 4.96, 5.55, 6.1, 7.37])
+def test_clamp_derivative_follows_the_clamps_area(edge: float) -> None:
+    # a 10 mm coupon with a cross on the bottom and a two-sided clamp: on the top side the
+    # clamp alone is resin, so its covered area, sum of share x cell area, grows as d(e^2)/de
+    # = 2 e whatever the edge's phase against the cells and their share samples
     from shrinkfold.sim.sensitivity import clamp_weight_derivatives
 
     from shrinkfold.layout import attach_clamps
 
-    base = coupon(0.6, dual=dual, size=10.0)
+    base = coupon(0.6, dual=True, size=10.0)
 
     def codes_at(edges: np.ndarray):  # type: ignore[no-untyped-def]
         return attach_clamps(base, {(0, 0): float(edges[0])})
 
-    edge, step = 4.3, 0.1
+    assert codes_at(np.array([edge])).patch(0, 0).pattern.clamp_mm == edge  # fits as asked
     mesh = build_mesh(layout_from_codes(codes_at(np.array([edge]))), 0.5)
-    moved = build_mesh(layout_from_codes(codes_at(np.array([edge + step]))), 0.5)
     model = build_model(mesh, MATERIAL)
     [(elements, dw)] = clamp_weight_derivatives(
         mesh, model.weights, codes_at, np.array([edge]), [(0, 0)]
     )
     share_rate = dw * mesh.fills[elements] / model.weights[elements]  # d share / d edge, 1/mm
-    # the same resin element of the moved mesh: same column and kind
-    index = {(int(c[0]), int(c[1]), int(k)): e for e, (c, k) in
-             enumerate(zip(moved.column, moved.kind, strict=True))}  # fmt: skip
-    change = np.array([
-        moved.fills[index[(int(mesh.column[e, 0]), int(mesh.column[e, 1]), int(mesh.kind[e]))]]
-        - mesh.fills[e] for e in elements
-    ])  # fmt: skip
-    assert {int(k) for k in mesh.kind[elements[share_rate != 0]]} == {RESIN_BOTTOM, RESIN_TOP}
-    assert np.abs(change).max() > 0.05  # the clamp's edge cells do fill
-    assert share_rate * step == pytest.approx(change, abs=0.02)
+    top = mesh.kind[elements] == RESIN_TOP
+    area_rate = float(share_rate[top].sum()) * 0.5**2
+    assert area_rate == pytest.approx(2 * edge, rel=0.1)
+    # on the bottom the cross's arms are resin already where they cross the clamp's sides
+    bottom = float(share_rate[mesh.kind[elements] == RESIN_BOTTOM].sum()) * 0.5**2
+    assert 0 < bottom < area_rate
