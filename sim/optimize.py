@@ -99,7 +99,7 @@ class OptimizeSettings:
         distance_steps: Gauss-Newton steps on the fold's distance to the target at most, after
             the caliper-phi loop (sim/sensitivity.py; 0 = none). The bowl's max, with the clamps'
             edges among the variables, went 1.834 -> 1.757 / 1.629 / 1.541 / 1.540 mm in 4 / 8
-            / 12 / 14 steps (61 / 82 / 111 / 128 s): 12 keeps its loop within 2 minutes.
+            / 12 / 14 steps (the loop 89 s at 12 on an idle machine, within the 2 minutes).
         distance_trust: the largest change of any patch's requested phi (or clamp edge over
             CLAMP_UNIT_MM) in one such step.
         trial_tol: the solves' gradient tolerance for the trial folds. 1e-4 moves a fold's
