@@ -179,8 +179,7 @@ class DashedBars(bd.BasePartObject):
             length_mm=length,
             params={"dash_mm": dash, "gap_mm": gap},
         )
-        _validated(pattern, patch_size)
-        part = _pattern_part(pattern, patch_size, axis_deg, thickness)
+        part = _validated_part(pattern, patch_size, axis_deg, thickness)
         super().__init__(part=part, rotation=rotation, align=align, mode=mode)
 
 
@@ -218,8 +217,7 @@ class IslandArray(bd.BasePartObject):
         if count is not None:
             params["count"] = count
         pattern = Pattern("dots", "top", edge, params=params)
-        _validated(pattern, patch_size)
-        part = _pattern_part(pattern, patch_size, 0.0, thickness)
+        part = _validated_part(pattern, patch_size, 0.0, thickness)
         super().__init__(part=part, rotation=rotation, align=align, mode=mode)
 
 
@@ -257,14 +255,17 @@ class Lines(bd.BasePartObject):
     ):
         params = {"line_pitch_mm": pitch, "offset_mm": [phase, 0.0]}
         pattern = Pattern("bars", "top", bar_width, count=1, params=params)
-        _validated(pattern, patch_size)
-        part = _pattern_part(pattern, patch_size, axis_deg, thickness)
+        part = _validated_part(pattern, patch_size, axis_deg, thickness)
         super().__init__(part=part, rotation=rotation, align=align, mode=mode)
 
 
-def _validated(pattern: Pattern, patch_size: float) -> None:
-    """The family rules of :func:`shrinkfold.codes.validate_pattern`, as a one-line error."""
+def _validated_part(
+    pattern: Pattern, patch_size: float, axis_deg: float, thickness: float
+) -> bd.Part:
+    """:func:`_pattern_part` of ``pattern`` once it keeps the family rules of
+    :func:`shrinkfold.codes.validate_pattern` (else a one-line error)."""
     try:
         validate_pattern(pattern, patch_size)
     except ValueError as exc:
         raise ShrinkfoldError(f"CAD {pattern.kind}: {exc}") from None
+    return _pattern_part(pattern, patch_size, axis_deg, thickness)

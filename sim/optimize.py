@@ -371,8 +371,8 @@ def optimize(
     prefer: str | None = None
 
     # the two-sided clamps the mapper set for the metric: the distance phase moves their edges
-    clamp_keys = [p.key for p in patches if p.pattern is not None and p.pattern.clamp_mm]
-    clamp_start = np.array([float(codes.patch(*k).pattern.clamp_mm) for k in clamp_keys])  # type: ignore[union-attr, arg-type]
+    clamp_keys = [p.key for p in patches if _clamp_of(codes, p.key)]
+    clamp_start = np.array([float(_clamp_of(codes, k) or 0.0) for k in clamp_keys])
     clamp_lo = np.full(len(clamp_keys), MIN_FEATURE_MM)
     clamp_hi = np.full(len(clamp_keys), codes.patch_size_mm - PATTERN_CLEARANCE_MM)
 

@@ -31,7 +31,7 @@ from shrinkfold.sim.mesh import (
 from shrinkfold.sim.solver import ShapeMatchingSolver
 
 from shrinkfold.codes import Codes, Patch
-from shrinkfold.layout import film_section, patch_clamp, patch_pattern, polygons_of
+from shrinkfold.layout import Polygon, film_section, patch_clamp, patch_pattern, polygons_of
 
 Array = NDArray[np.float64]
 Key = tuple[int, int]
@@ -67,32 +67,32 @@ def patch_shares(mesh: HexMesh, codes: Codes, key: Key) -> tuple[NDArray[np.int6
     return side_shares(mesh, codes, key, patch.pattern.side or "top")
 
 
+def _side_resin(codes: Codes, key: Key, side: str) -> tuple[Polygon, ...]:
+    """Patch ``key``'s resin on ``side``: its two-sided clamp, with its pattern where the
+    pattern is on that side (clipped to the film)."""
+    patch = codes.patch(*key)
+    L = codes.patch_size_mm
+    film = film_section(codes)
+    resin = patch_clamp(patch, L, film)
+    pattern = patch.pattern
+    if pattern is not None and pattern.kind != "none" and pattern.side == side:
+        resin = patch_pattern(patch, L, film) + resin
+    return polygons_of(resin)
+
+
 def side_shares(
     mesh: HexMesh, codes: Codes, key: Key, side: str
 ) -> tuple[NDArray[np.int64], Array]:
     """(elements, share): the resin elements on ``side`` (``"top"`` / ``"bottom"``) in patch
     ``key``'s square and the share of each one's cell its resin there covers: the two-sided
     clamp, with the pattern where the pattern is on that side (the mesh's own sampling)."""
-    patch = codes.patch(*key)
-    L = codes.patch_size_mm
     kind = RESIN_BOTTOM if side == "bottom" else RESIN_TOP
     hx, hy = cell_edges(mesh)
     x0, y0 = mesh.origin
-    centre = x0 + (mesh.column[:, 0] + 0.5) * hx, y0 + (mesh.column[:, 1] + 0.5) * hy
-    inside = (
-        (mesh.kind == kind)
-        & (np.abs(centre[0] - patch.center_mm[0]) < L / 2)
-        & (np.abs(centre[1] - patch.center_mm[1]) < L / 2)
-    )
-    elements = np.flatnonzero(inside)
+    elements = np.flatnonzero((mesh.kind == kind) & _in_square(mesh, codes, key, mesh.column))
     if not len(elements):
         return elements, np.zeros(0)
-    film = film_section(codes)
-    resin = patch_clamp(patch, L, film)
-    pattern = patch.pattern
-    if pattern is not None and pattern.kind != "none" and pattern.side == side:
-        resin = patch_pattern(patch, L, film) + resin
-    polygons = polygons_of(resin)
+    polygons = _side_resin(codes, key, side)
     cols = mesh.column[elements]
     ix = np.unique(cols[:, 0])
     iy = np.unique(cols[:, 1])
@@ -156,16 +156,22 @@ CLAMP_SAMPLES: int = 32
 CLAMP_STEP_ROWS: int = 4
 
 
-def _square_columns(mesh: HexMesh, codes: Codes, key: Key) -> NDArray[np.int64]:
-    """(c, 2) the film's cell columns (ix, iy) whose centres lie in patch ``key``'s square."""
+def _in_square(mesh: HexMesh, codes: Codes, key: Key, cols: NDArray[np.int64]) -> NDArray[np.bool_]:
+    """Which cell columns ``cols`` (c, 2) have their centres in patch ``key``'s square."""
     patch = codes.patch(*key)
-    L = codes.patch_size_mm
+    half = codes.patch_size_mm / 2
     hx, hy = cell_edges(mesh)
     x0, y0 = mesh.origin
-    cols = np.unique(mesh.column[mesh.kind == FILM], axis=0)
     cx, cy = x0 + (cols[:, 0] + 0.5) * hx, y0 + (cols[:, 1] + 0.5) * hy
-    inside = (np.abs(cx - patch.center_mm[0]) < L / 2) & (np.abs(cy - patch.center_mm[1]) < L / 2)
-    return np.asarray(cols[inside], dtype=np.int64)
+    return np.asarray(
+        (np.abs(cx - patch.center_mm[0]) < half) & (np.abs(cy - patch.center_mm[1]) < half)
+    )
+
+
+def _square_columns(mesh: HexMesh, codes: Codes, key: Key) -> NDArray[np.int64]:
+    """(c, 2) the film's cell columns (ix, iy) whose centres lie in patch ``key``'s square."""
+    cols = np.unique(mesh.column[mesh.kind == FILM], axis=0)
+    return np.asarray(cols[_in_square(mesh, codes, key, cols)], dtype=np.int64)
 
 
 def _column_shares(
@@ -173,19 +179,12 @@ def _column_shares(
 ) -> Array:
     """(c,) share of each cell column ``cols`` that patch ``key``'s resin on ``side`` covers
     (its clamp, with its pattern where the pattern is on that side), CLAMP_SAMPLES a side."""
-    patch = codes.patch(*key)
-    L = codes.patch_size_mm
-    film = film_section(codes)
-    resin = patch_clamp(patch, L, film)
-    pattern = patch.pattern
-    if pattern is not None and pattern.kind != "none" and pattern.side == side:
-        resin = patch_pattern(patch, L, film) + resin
     hx, hy = cell_edges(mesh)
     x0, y0 = mesh.origin
     ix, iy = np.unique(cols[:, 0]), np.unique(cols[:, 1])
     xs = np.asarray(x0 + (ix + 0.5) * hx, dtype=np.float64)
     ys = np.asarray(y0 + (iy + 0.5) * hy, dtype=np.float64)
-    grid = covered_share(polygons_of(resin), xs, ys, (hx, hy), CLAMP_SAMPLES)
+    grid = covered_share(_side_resin(codes, key, side), xs, ys, (hx, hy), CLAMP_SAMPLES)
     return np.asarray(grid[np.searchsorted(iy, cols[:, 1]), np.searchsorted(ix, cols[:, 0])])
 
 
