@@ -16,6 +16,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Final, Literal
 
+import manifold3d as mf
 import numpy as np
 from numpy.typing import NDArray
 
@@ -186,6 +187,32 @@ def covered_share(
     fine = cells_inside(polygons, fx, fy).astype(np.float64)
     share: NDArray[np.float64] = fine.reshape(len(ys), n, len(xs), n).mean(axis=(1, 3))
     return share
+
+
+def exact_share(
+    polygons: Sequence[Polygon],
+    xs: NDArray[np.float64],
+    ys: NDArray[np.float64],
+    h: tuple[float, float],
+) -> NDArray[np.float64]:
+    """(len(ys), len(xs)) share of each cell (centres xs, ys; edges h, mm) inside the polygons,
+    from the exact area of their intersection: continuous in the polygons' vertices, which a
+    sampled share (:func:`covered_share`) is not (it moves only when an edge crosses a sample
+    row), so finite differences of it are derivatives at any step."""
+    share = np.zeros((len(ys), len(xs)))
+    resin = cross_section(polygons)
+    if resin.is_empty():
+        return share
+    cell = mf.CrossSection.square((h[0], h[1]), center=True)
+    row = mf.CrossSection.square((float(xs[-1] - xs[0]) + h[0], h[1]), center=True)
+    mid_x = float(xs[0] + xs[-1]) / 2
+    for j, y in enumerate(ys):
+        strip = resin ^ row.translate((mid_x, float(y)))  # one row first: cells see less
+        if strip.is_empty():
+            continue
+        for i, x in enumerate(xs):
+            share[j, i] = (strip ^ cell.translate((float(x), float(y)))).area()
+    return share / (h[0] * h[1])
 
 
 def build_mesh(

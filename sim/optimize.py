@@ -17,10 +17,11 @@ r_p = phi_p(fold) - phi_design_p read by the caliper on the folded part:
   distance to the target falls (each trial one warm-started solve of the new layout's model),
   psi clamped to what the calibration covers. The rms, not the max: a max is set by one corner
   and jumps between corners from step to step; the rms follows the whole shape;
-* distance phase: then Gauss-Newton on the fold's distances to the target themselves, with the
-  fold's own sensitivities (sim/sensitivity.py), over each patch's requested phi and each
-  two-sided clamp's edge (the metric control the mapper set; docs/patterns.md), in one trust
-  region, a step kept only if it lowers the max distance;
+* distance phase: then the fold's distances to the target themselves, linearised with the
+  fold's own sensitivities (sim/sensitivity.py), their max minimised by a linear programme in a
+  trust region (box) over each two-sided clamp's edge (the metric control the mapper set;
+  docs/patterns.md) and the requested phi of each patch without one; a step kept only if it
+  lowers the max distance, the box halved (and the programme solved again) when none does;
 * stop: the tolerance on the max distance, the iteration cap, or no step that helps -- and the
   result says which, with the figure reached. Every trial is a full fold, so the result is the
   one of all folds the loop made that is closest to the target by the max distance.
@@ -96,12 +97,12 @@ class OptimizeSettings:
         min_step: smallest damping factor tried before giving up on a step.
         hessian_every: the solves' L-BFGS preconditioner (ShapeMatchingSolver.solve; default
             the two-level Newton-type inverse, refreshed when the steps cost twice as much).
-        distance_steps: Gauss-Newton steps on the fold's distance to the target at most, after
-            the caliper-phi loop (sim/sensitivity.py; 0 = none). The bowl's max, with the clamps'
-            edges among the variables, went 1.834 -> 1.757 / 1.629 / 1.541 / 1.540 mm in 4 / 8
-            / 12 / 14 steps (the loop 89 s at 12 on an idle machine, within the 2 minutes).
-        distance_trust: the largest change of any patch's requested phi (or clamp edge over
-            CLAMP_UNIT_MM) in one such step.
+        distance_steps: steps on the fold's distance to the target at most, after the
+            caliper-phi loop (sim/sensitivity.py, :func:`minimax_step`; 0 = none). The bowl's
+            max went 1.834 -> 1.552 mm in 5 steps (docs/inverse-design.md).
+        distance_trust: the largest box of such a step: the change of any patch's requested
+            phi (or clamp edge over CLAMP_UNIT_MM); halved down to an eighth of it when no step
+            lowers the max, doubled back when a step gives over 3/4 of the modelled decrease.
         trial_tol: the solves' gradient tolerance for the trial folds. 1e-4 moves a fold's
             distances by under 0.01 mm and its caliper phi by under 0.0003 against 1e-6 and
             takes the gentle bowl's loop 123 -> 80 s; the fold the loop keeps, the open-loop
@@ -189,8 +190,9 @@ class OptimizeResult:
         return {
             "method": "Levenberg-Marquardt on per-patch caliper phi, Jacobian from the lookup's "
             "transfer map with Broyden updates, steps accepted on the rms distance to the target; "
-            "then Gauss-Newton on the distances over the requested phi and the clamps' edges, "
-            "with the fold's own sensitivities, steps accepted on the max distance",
+            "then the max distance minimised by a linear programme in a trust region over the "
+            "clamps' edges and the unclamped patches' requested phi, with the fold's own "
+            "sensitivities, steps accepted on the max distance",
             "tolerance_mm": round(self.tolerance_mm, 4),
             "reached_tolerance": self.reached,
             "stop": self.stop_reason,
@@ -483,16 +485,20 @@ def optimize(
         history.append(_record(it, current, alpha, started))
         progress(_line(it, current, settings.max_iterations))
 
-    # phase 2: Gauss-Newton on the distances themselves, with the fold's own sensitivities,
-    # over each patch's requested phi and each clamp's edge (in units of CLAMP_UNIT_MM, so one
-    # trust region bounds both)
+    # phase 2: the distances themselves, with the fold's own sensitivities, over each clamp's
+    # edge (in units of CLAMP_UNIT_MM, so one box bounds it and the phi) and the requested phi
+    # of each patch without a clamp. A clamped patch's phi stays: on the bowl, with it the
+    # phase ended at 1.721 mm (least squares) or 1.571 mm (this programme), without it at
+    # 1.539 / 1.552 mm (measured with the exact-area derivatives of sim/sensitivity.py)
     n_psi = len(keys)
     v_lo = np.concatenate([lo, clamp_lo / CLAMP_UNIT_MM])
     v_hi = np.concatenate([hi, clamp_hi / CLAMP_UNIT_MM])
+    trust = settings.distance_trust
+    frozen = [q for q, key in enumerate(keys) if key in clamp_keys]
     for it in range(1, settings.distance_steps + 1):
         if chosen.distance.max_mm <= tol:
             break
-        # from the fold closest by the max: the phase aims at the max (residuals d^2 / d_max);
+        # from the fold closest by the max: the phase aims at the max (a minimax programme);
         # the sensitivities hold at a converged fold
         base = chosen = polished(chosen)
         assert base.psi is not None
@@ -511,37 +517,40 @@ def optimize(
         )
         d, J = distance_jacobian(base, codes_at, base.psi, keys, target, extra)
         J[:, n_psi:] *= CLAMP_UNIT_MM
-        scale = float(d.max())
-        r = d**2 / scale
-        A = 2.0 * (d / scale)[:, None] * J
-        normal = A.T @ A
-        damping = 1e-3 * np.diag(np.diag(normal)) + 1e-9 * np.eye(len(normal))
-        step = -np.linalg.solve(normal + damping, A.T @ r)
-        # a trust region in phi (and in clamp edge / CLAMP_UNIT_MM): the fold answers a pattern
-        # change linearly only over a few hundredths (measured: the predicted and re-solved
-        # distance changes agree to 10-50 % at 0.003-0.01)
-        step *= min(1.0, settings.distance_trust / max(float(np.abs(step).max()), 1e-12))
         base_v = np.concatenate([base.psi, base_edges / CLAMP_UNIT_MM])
-        alpha, improved = 1.0, False
-        while alpha >= settings.min_step:
-            trial = np.clip(base_v + alpha * step, v_lo, v_hi)
+        improved = False
+        while trust >= settings.distance_trust / 8 - 1e-12:
+            lower = np.maximum(v_lo - base_v, -trust)
+            upper = np.minimum(v_hi - base_v, trust)
+            lower[frozen] = upper[frozen] = 0.0  # a clamped patch moves by its clamp alone
+            step, predicted = minimax_step(d, J, lower, upper)
+            trial = np.clip(base_v + step, v_lo, v_hi)
             trial_edges = trial[n_psi:] * CLAMP_UNIT_MM if clamp_keys else None
             candidate, _ = evaluate(trial[:n_psi], base, trial_edges)
             progress(
-                f"optimize distance {it}: step {alpha:g}: max {candidate.distance.max_mm:.3f} "
-                f"mm, mean {candidate.distance.mean_mm:.3f} mm ({candidate.iterations} "
-                f"iterations)"
+                f"optimize distance {it}: trust {trust:.4f}: max {float(d.max()):.3f} -> "
+                f"{candidate.distance.max_mm:.3f} mm (the linear model {predicted:.3f}), mean "
+                f"{candidate.distance.mean_mm:.3f} mm ({candidate.iterations} iterations)"
             )
             # a clamp attach_clamps could not fit near its request is dropped: never taken
             lost = [k for k in clamp_keys if not _clamp_of(candidate.codes, k)]
             if lost:
-                progress(f"optimize distance {it}: step {alpha:g}: loses the clamp of {lost[0]}")
+                progress(f"optimize distance {it}: loses the clamp of {lost[0]}")
             elif candidate.printable and candidate.distance.max_mm < chosen.distance.max_mm:
+                # the box follows the gain: the share of the modelled decrease the fold gave
+                gain = (base.distance.max_mm - candidate.distance.max_mm) / max(
+                    base.distance.max_mm - predicted, 1e-9
+                )
                 chosen = candidate
                 improved = True
-                history.append(_record(len(history), chosen, alpha, started, "distance"))
+                history.append(_record(len(history), chosen, trust, started, "distance"))
+                if gain > 0.75:
+                    trust = min(2 * trust, settings.distance_trust)
+                elif gain < 0.25:
+                    trust /= 2
                 break
-            alpha /= 2
+            # the same linearisation, a smaller box: the programme gives a different step
+            trust /= 2
         if not improved:
             reason = "no distance step lowers the max distance"
             break
@@ -565,6 +574,39 @@ def optimize(
         start_family=start[0],
         families_tried=tried,
     )
+
+
+#: mm per unit of a step's |component| that :func:`minimax_step` charges, to break ties.
+MINIMAX_TIE: float = 1e-6
+
+
+def minimax_step(d: Array, J: Array, lower: Array, upper: Array) -> tuple[Array, float]:
+    """(step, predicted max): the step within the box ``lower`` <= step <= ``upper`` (n,) that
+    minimises the largest linearised distance max_k d_k + J_k step, a linear programme (HiGHS)
+    over the distances (k,) that could be the largest (mm; J: (k, n) mm per unit). A least-
+    squares step on the distances lowers the many middling ones the fold can move most and
+    lets the few largest, which set the Hausdorff max, move the other way.
+
+    A tie-break of MINIMAX_TIE mm per unit of |step| keeps a variable the max does not depend
+    on at 0, where a bare programme may put it anywhere in its box."""
+    from scipy.optimize import linprog
+
+    reach = np.abs(J) @ np.maximum(np.abs(lower), np.abs(upper))
+    rows = np.flatnonzero(d + reach >= float((d - reach).max()))
+    n = J.shape[1]
+    # variables: the step's positive and negative parts (n each), then the max t
+    cost = np.concatenate([np.full(2 * n, MINIMAX_TIE), [1.0]])
+    a_ub = np.hstack([J[rows], -J[rows], -np.ones((len(rows), 1))])
+    bounds = (
+        [(0.0, max(float(b), 0.0)) for b in upper]
+        + [(0.0, max(-float(a), 0.0)) for a in lower]
+        + [(None, None)]
+    )
+    result = linprog(cost, A_ub=a_ub, b_ub=-d[rows], bounds=bounds, method="highs")
+    if result.status != 0:
+        return np.zeros(n), float(d.max())
+    step = np.asarray(result.x[:n] - result.x[n : 2 * n])
+    return step, float((d + J @ step).max())
 
 
 def _clamp_of(codes: Codes, key: Key) -> float | None:

@@ -9,10 +9,11 @@ parameter psi_p moves the weights w_e of the resin elements its patch covers (th
     dx*/dpsi_p = -H^-1 dG/dpsi_p,   dG/dpsi_p = sum_e (dw_e/dpsi_p) S_e^T r_e,
 
 one solve with the projected Hessian per patch (:mod:`shrinkfold.sim.hessian`, factorised once
-at x*), no extra fold. dw_e/dpsi_p is geometry only: the patch's pattern at psi_p + delta
-against psi_p, re-sampled on the mesh's own cells. Elements the change would add (a bar widening
-into a cell it did not touch) are not in the mesh and are missed: the derivative is one-sided at
-cell boundaries, as a finite difference on the mesh would be too.
+at x*), no extra fold. dw_e/dpsi_p is geometry only: the central difference of each cell's
+exact covered area between the patch's pattern at psi_p + delta and psi_p - delta. The mesh's
+fills are sampled (so the model itself moves in small stairs); the derivative follows the area
+they sample. A cell the change would add (a bar widening into a cell it did not touch) has no
+resin element, and its rate goes to the nearest one that exists.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ from shrinkfold.sim.mesh import (
     RESIN_TOP,
     HexMesh,
     covered_share,
+    exact_share,
 )
 from shrinkfold.sim.solver import ShapeMatchingSolver
 
@@ -112,48 +114,10 @@ def _weight_rate(
     return np.asarray(weights[elements] / safe * share_rate)
 
 
-def weight_derivatives(
-    mesh: HexMesh,
-    weights: Array,
-    codes_at: Callable[[Array], Codes],
-    psi: Array,
-    keys: Sequence[Key],
-) -> list[tuple[NDArray[np.int64], Array]]:
-    """Per tunable patch: (elements, dw/dpsi) of the resin elements its pattern covers.
-
-    Args:
-        mesh: the folded part's mesh (its fills are the shares at ``psi``).
-        weights: (m,) the model's weights (resin: volume x stiffness x fill).
-        codes_at: psi -> the codes with each patch's pattern chosen for it.
-        psi: (P,) the requested phi of every tunable patch.
-        keys: the P patches.
-    """
-    base = codes_at(psi)
-    fills = mesh.fills
-    out = []
-    for p, key in enumerate(keys):
-        elements, share0 = patch_shares(mesh, base, key)
-        derivative = np.zeros(len(elements))
-        for step in (FILL_STEP, -FILL_STEP):  # forward, else backward: stay in the family
-            moved = psi.copy()
-            moved[p] += step
-            codes = codes_at(moved)
-            if _signature(codes.patch(*key)) != _signature(base.patch(*key)):
-                continue
-            _, share = patch_shares(mesh, codes, key)
-            derivative = (share - share0) / step
-            break
-        out.append((elements, _weight_rate(weights, fills, elements, derivative)))
-    return out
-
-
-#: Share samples per cell edge for a clamp's derivative, and its step in rows of them (each
-#: side of the square moves by that many rows). A sampled share changes only when a side
-#: crosses a row: with the mesh's 4 samples a 0.1 mm step read 0 at 31 of 40 edges and 2.5x
-#: the area's rate at the other 9. 32 samples and 4 rows: a side moves 0.0625 mm at 0.5 mm
-#: cells (an edge step of 0.125 mm, which attach_clamps' 0.001 mm rounding keeps exact).
-CLAMP_SAMPLES: int = 32
-CLAMP_STEP_ROWS: int = 4
+def _square_columns(mesh: HexMesh, codes: Codes, key: Key) -> NDArray[np.int64]:
+    """(c, 2) the film's cell columns (ix, iy) whose centres lie in patch ``key``'s square."""
+    cols = np.unique(mesh.column[mesh.kind == FILM], axis=0)
+    return np.asarray(cols[_in_square(mesh, codes, key, cols)], dtype=np.int64)
 
 
 def _in_square(mesh: HexMesh, codes: Codes, key: Key, cols: NDArray[np.int64]) -> NDArray[np.bool_]:
@@ -168,24 +132,119 @@ def _in_square(mesh: HexMesh, codes: Codes, key: Key, cols: NDArray[np.int64]) -
     )
 
 
-def _square_columns(mesh: HexMesh, codes: Codes, key: Key) -> NDArray[np.int64]:
-    """(c, 2) the film's cell columns (ix, iy) whose centres lie in patch ``key``'s square."""
-    cols = np.unique(mesh.column[mesh.kind == FILM], axis=0)
-    return np.asarray(cols[_in_square(mesh, codes, key, cols)], dtype=np.int64)
-
-
 def _column_shares(
     mesh: HexMesh, codes: Codes, key: Key, side: str, cols: NDArray[np.int64]
 ) -> Array:
-    """(c,) share of each cell column ``cols`` that patch ``key``'s resin on ``side`` covers
-    (its clamp, with its pattern where the pattern is on that side), CLAMP_SAMPLES a side."""
+    """(c,) exact share of each cell column ``cols`` that patch ``key``'s resin on ``side``
+    covers (its clamp, with its pattern where the pattern is on that side)."""
     hx, hy = cell_edges(mesh)
     x0, y0 = mesh.origin
     ix, iy = np.unique(cols[:, 0]), np.unique(cols[:, 1])
     xs = np.asarray(x0 + (ix + 0.5) * hx, dtype=np.float64)
     ys = np.asarray(y0 + (iy + 0.5) * hy, dtype=np.float64)
-    grid = covered_share(_side_resin(codes, key, side), xs, ys, (hx, hy), CLAMP_SAMPLES)
+    grid = exact_share(_side_resin(codes, key, side), xs, ys, (hx, hy))
     return np.asarray(grid[np.searchsorted(iy, cols[:, 1]), np.searchsorted(ix, cols[:, 0])])
+
+
+#: A parameter's value and the codes the patch's pattern has there.
+Point = tuple[float, Codes]
+
+
+def _side_weight_rates(
+    mesh: HexMesh,
+    weights: Array,
+    base: Codes,
+    key: Key,
+    sides: Sequence[str],
+    points: Sequence[Point],
+) -> tuple[NDArray[np.int64], Array]:
+    """(elements, dw/dp): the resin elements of ``sides`` in patch ``key``'s square at the
+    ``base`` codes and the rate of their weights between the two ``points`` (none: zero).
+
+    Each cell's rate is the difference of its exact covered share (:func:`exact_share`) over
+    every cell of the square, not the mesh's sampled fills: a sampled share moves only when an
+    edge crosses a sample row, so its difference reads 0 at most steps and several times the
+    area's rate at the others. A cell the change touches without a resin element (the mesh
+    takes COVERAGE_SAMPLES, and a barely touched cell has none) gives its rate to the nearest
+    resin element of the side, so the covered area's rate is kept."""
+    from scipy.spatial import cKDTree
+
+    cols = _square_columns(mesh, base, key)
+    all_elements: list[NDArray[np.int64]] = []
+    all_rates: list[Array] = []
+    for side in sides:
+        elements, _ = side_shares(mesh, base, key, side)
+        if not len(elements):
+            continue
+        rate = np.zeros(len(elements))
+        if len(points) == 2 and len(cols):
+            (a, codes_a), (b, codes_b) = points
+            cell_rate = (
+                _column_shares(mesh, codes_a, key, side, cols)
+                - _column_shares(mesh, codes_b, key, side, cols)
+            ) / (a - b)
+            live = np.flatnonzero(np.abs(cell_rate) > 1e-12)
+            _, nearest = cKDTree(mesh.column[elements]).query(cols[live])
+            np.add.at(rate, nearest, cell_rate[live])
+        all_elements.append(elements)
+        all_rates.append(rate)
+    if not all_elements:
+        return np.zeros(0, np.int64), np.zeros(0)
+    elements = np.concatenate(all_elements)
+    return elements, _weight_rate(weights, mesh.fills, elements, np.concatenate(all_rates))
+
+
+def _difference_points(base: Point, moves: Sequence[Point]) -> list[Point]:
+    """The two points of a finite difference: the central one when both moves stay valid, the
+    one-sided one against the base when one does, none when neither does."""
+    if len(moves) == 2 and abs(moves[0][0] - moves[1][0]) > 1e-12:
+        return list(moves)
+    if len(moves) == 2:  # both ways moved the same (a clamp at a bound): one side
+        moves = moves[:1]
+    if len(moves) == 1:
+        return [moves[0], base]
+    return []
+
+
+def weight_derivatives(
+    mesh: HexMesh,
+    weights: Array,
+    codes_at: Callable[[Array], Codes],
+    psi: Array,
+    keys: Sequence[Key],
+) -> list[tuple[NDArray[np.int64], Array]]:
+    """Per tunable patch: (elements, dw/dpsi) of the resin elements on its pattern's side in its
+    square, per unit of requested phi: the central difference over FILL_STEP (one-sided where
+    the other way changes the pattern's family).
+
+    Args:
+        mesh: the folded part's mesh (its fills are the shares at ``psi``).
+        weights: (m,) the model's weights (resin: volume x stiffness x fill).
+        codes_at: psi -> the codes with each patch's pattern chosen for it.
+        psi: (P,) the requested phi of every tunable patch.
+        keys: the P patches.
+    """
+    base = codes_at(psi)
+    out = []
+    for p, key in enumerate(keys):
+        pattern = base.patch(*key).pattern
+        if pattern is None or pattern.kind == "none":
+            out.append((np.zeros(0, np.int64), np.zeros(0)))
+            continue
+        moves: list[Point] = []
+        for step in (FILL_STEP, -FILL_STEP):
+            moved = psi.copy()
+            moved[p] += step
+            codes = codes_at(moved)
+            if _signature(codes.patch(*key)) == _signature(base.patch(*key)):
+                moves.append((step, codes))
+        points = _difference_points((0.0, base), moves)
+        out.append(_side_weight_rates(mesh, weights, base, key, [pattern.side or "top"], points))
+    return out
+
+
+#: Step of a clamp's edge for its derivative, mm (attach_clamps rounds edges to 0.001 mm).
+CLAMP_STEP_MM: float = 0.05
 
 
 def clamp_weight_derivatives(
@@ -196,37 +255,26 @@ def clamp_weight_derivatives(
     keys: Sequence[Key],
 ) -> list[tuple[NDArray[np.int64], Array]]:
     """Per clamped patch: (elements, dw/dedge) of the resin elements of both sides in its
-    square, per mm of its two-sided clamp's edge.
-
-    The rate of each cell's covered share is the central difference over a step that moves each
-    side of the square by CLAMP_STEP_ROWS rows of CLAMP_SAMPLES share samples (one-sided where
-    the other way changes the pattern or loses the clamp; zero where neither way moves the
-    clamp), over every cell of the square: a cell the resin barely touches has no resin
-    element (the mesh's fills take COVERAGE_SAMPLES), and its rate goes to the nearest cell
-    that has one, so the covered area's rate is kept whatever the edge's phase to the cells.
+    square, per mm of its two-sided clamp's edge: the central difference over CLAMP_STEP_MM
+    (one-sided where the other way changes the pattern or loses the clamp; zero where neither
+    way moves the clamp), the step being the edge the clamp really moved by.
 
     Args:
         mesh: the folded part's mesh (its fills are the shares at ``edges``).
         weights: (m,) the model's weights.
         codes_at: edges -> the codes with each clamp fitted to its requested edge
-            (:func:`~shrinkfold.layout.attach_clamps` may move it; the step is the edge it
-            really moved by).
+            (:func:`~shrinkfold.layout.attach_clamps` may move it).
         edges: (Q,) requested clamp edges, mm.
         keys: the Q patches.
     """
-    from scipy.spatial import cKDTree
-
     base = codes_at(edges)
-    fills = mesh.fills
-    step = 2 * CLAMP_STEP_ROWS * min(cell_edges(mesh)) / CLAMP_SAMPLES
     out = []
     for q, key in enumerate(keys):
         before = base.patch(*key).pattern
-        cols = _square_columns(mesh, base, key)
-        moves: list[tuple[float, Codes]] = []
+        moves: list[Point] = []
         for sign in (1.0, -1.0):
             moved = edges.copy()
-            moved[q] += sign * step
+            moved[q] += sign * CLAMP_STEP_MM
             codes = codes_at(moved)
             after = codes.patch(*key).pattern
             if before is None or after is None or before.kind != after.kind:
@@ -235,30 +283,8 @@ def clamp_weight_derivatives(
                 continue
             if abs(after.clamp_mm - before.clamp_mm) > 1e-9:
                 moves.append((after.clamp_mm - before.clamp_mm, codes))
-        if len(moves) == 1:  # one-sided: the base is the other point
-            moves.append((0.0, base))
-        all_elements: list[NDArray[np.int64]] = []
-        all_rates: list[Array] = []
-        for side in SIDES:
-            elements, _ = side_shares(mesh, base, key, side)
-            if not len(elements):
-                continue
-            rate = np.zeros(len(elements))
-            if len(moves) == 2 and len(cols):
-                (a, codes_a), (b, codes_b) = moves
-                cell_rate = (
-                    _column_shares(mesh, codes_a, key, side, cols)
-                    - _column_shares(mesh, codes_b, key, side, cols)
-                ) / (a - b)
-                live = np.flatnonzero(cell_rate)
-                # each cell's rate to the resin element of its column, or the nearest one's
-                _, nearest = cKDTree(mesh.column[elements]).query(cols[live])
-                np.add.at(rate, nearest, cell_rate[live])
-            all_elements.append(elements)
-            all_rates.append(rate)
-        elements = np.concatenate(all_elements) if all_elements else np.zeros(0, np.int64)
-        rate = np.concatenate(all_rates) if all_rates else np.zeros(0)
-        out.append((elements, _weight_rate(weights, fills, elements, rate)))
+        points = _difference_points((0.0, base), moves)
+        out.append(_side_weight_rates(mesh, weights, base, key, SIDES, points))
     return out
 
 

@@ -39,6 +39,35 @@ def test_covered_share_integrates_to_the_resin_area(width: float, h: float) -> N
     assert np.all(centre.fills == 1.0)
 
 
+@settings(max_examples=25)
+@given(
+    st.floats(-2.0, 2.0),
+    st.floats(-2.0, 2.0),
+    st.floats(0.3, 3.0),
+    st.floats(0.0, 90.0),
+    st.sampled_from([0.5, 0.25]),
+)
+def test_exact_share_is_the_covered_area_of_every_cell(
+    x: float, y: float, size: float, angle: float, h: float
+) -> None:
+    # a rotated square anywhere on the grid: the shares sum to its area, each lies in [0, 1],
+    # and fine sampling agrees with each cell's share to its sampling error
+    from shrinkfold.sim.mesh import covered_share, exact_share
+
+    from shrinkfold.layout import Polygon
+
+    t = np.radians(angle)
+    corners = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]]) * size / 2
+    rotated = corners @ np.array([[np.cos(t), np.sin(t)], [-np.sin(t), np.cos(t)]])
+    square = Polygon(rotated + np.array([x, y]))
+    centres = np.arange(-5.0, 5.0, h) + h / 2
+    share = exact_share([square], centres, centres, (h, h))
+    assert float(share.sum()) * h * h == pytest.approx(size * size, rel=1e-6)
+    assert np.all((share >= 0) & (share <= 1 + 1e-9))
+    sampled = covered_share([square], centres, centres, (h, h), samples=64)
+    assert np.abs(share - sampled).max() < 4 / 64
+
+
 def test_fold_follows_the_bar_width_between_element_steps() -> None:
     """Under the centre rule 0.6 and 0.9 mm bars cover the same two columns and fold alike;
     the area rule tells them apart, in the right order."""

@@ -7,8 +7,10 @@ import json
 from dataclasses import replace
 from pathlib import Path
 
+import hypothesis
 import numpy as np
 import pytest
+from hypothesis import strategies as st
 from shrinkfold.sim.mesh import build_mesh
 from shrinkfold.sim.optimize import (
     OptimizeSettings,
@@ -224,8 +226,8 @@ def test_requested_clamp_edges_move_the_clamps() -> None:
 
 
 def test_the_distance_phase_moves_the_clamps() -> None:
-    # the full bowl (every patch clamped), no phi phase: one distance step over the requested
-    # phi and the clamps' edges must lower the max distance, and move some clamp
+    # the full bowl (every patch clamped), no phi phase: one distance step over the clamps'
+    # edges must lower the max distance, and move some clamp
     _, codes = load_source(ROOT / "designs" / "bowl.py", BuildOptions())
     mapping = current()
     calibration, _ = resolve_calibration(codes, None)
@@ -244,3 +246,26 @@ def test_the_distance_phase_moves_the_clamps() -> None:
     printed = [result.codes.patch(*p.key).pattern for p in clamped]
     assert any(q is not None and q.clamp_mm != p.pattern.clamp_mm for p, q in  # type: ignore[union-attr]
                zip(clamped, printed, strict=True))  # fmt: skip
+    # a clamped patch moves by its clamp alone: its requested phi is the designed one
+    assert result.best.psi is not None
+    assert result.best.psi == pytest.approx([p.phi for p in tunable(codes)])
+
+
+@hypothesis.settings(max_examples=30, deadline=None)
+@hypothesis.given(st.integers(0, 10_000), st.integers(1, 4), st.integers(2, 40))
+def test_minimax_step_is_the_lowest_linear_max_in_its_box(seed: int, n: int, k: int) -> None:
+    # the programme's step lies in the box, its reported max is the linear model's max there,
+    # and no point of the box (corners and random points) has a lower one
+    from shrinkfold.sim.optimize import minimax_step
+
+    rng = np.random.default_rng(seed)
+    d = rng.uniform(0.0, 2.0, k)
+    J = rng.normal(0.0, 10.0, (k, n))
+    lower, upper = -rng.uniform(0.001, 0.05, n), rng.uniform(0.001, 0.05, n)
+    step, predicted = minimax_step(d, J, lower, upper)
+    assert np.all(step >= lower - 1e-9) and np.all(step <= upper + 1e-9)
+    assert predicted == pytest.approx(float((d + J @ step).max()), abs=1e-7)
+    corners = np.array(np.meshgrid(*zip(lower, upper, strict=True))).reshape(n, -1).T
+    inside = lower + rng.uniform(0, 1, (500, n)) * (upper - lower)
+    others = (d[None, :] + np.concatenate([corners, inside, np.zeros((1, n))]) @ J.T).max(axis=1)
+    assert predicted <= others.min() + 1e-7

@@ -95,3 +95,35 @@ def test_clamp_derivative_follows_the_clamps_area(edge: float) -> None:
     # on the bottom the cross's arms are resin already where they cross the clamp's sides
     bottom = float(share_rate[mesh.kind[elements] == RESIN_BOTTOM].sum()) * 0.5**2
     assert 0 < bottom < area_rate
+
+
+@pytest.mark.parametrize(
+    ("dual", "psi"), [(False, 0.24), (False, 0.262), (False, 0.29), (True, 0.09), (True, 0.15)]
+)
+def test_phi_derivative_follows_the_patterns_area(dual: bool, psi: float) -> None:
+    # the weights' rate in the requested phi, summed as covered area (share x cell area), is
+    # the pattern's exact area rate whatever the features' phase against the cells: a rate
+    # from the mesh's sampled shares reads 0 when no edge crosses a sample row in the step
+    from shrinkfold.sim.optimize import codes_for
+    from shrinkfold.sim.sensitivity import FILL_STEP, weight_derivatives
+
+    from shrinkfold.calibration import load_calibration
+    from shrinkfold.layout import film_section, patch_pattern
+
+    calibration = load_calibration()
+    base = coupon(1.0, dual=dual, size=10.0)
+
+    def codes_at(psi_: np.ndarray):  # type: ignore[no-untyped-def]
+        return codes_for(base, calibration, {(0, 0): float(psi_[0])})
+
+    def area(value: float) -> float:
+        codes = codes_at(np.array([value]))
+        return float(patch_pattern(codes.patch(0, 0), 10.0, film_section(codes)).area())
+
+    mesh = build_mesh(layout_from_codes(codes_at(np.array([psi]))), 0.5)
+    model = build_model(mesh, MATERIAL)
+    [(elements, dw)] = weight_derivatives(mesh, model.weights, codes_at, np.array([psi]), [(0, 0)])
+    share_rate = dw * mesh.fills[elements] / model.weights[elements]  # d share / d phi
+    expected = (area(psi + FILL_STEP) - area(psi - FILL_STEP)) / (2 * FILL_STEP)
+    assert abs(expected) > 1.0  # the step does move the pattern (mm^2 per unit phi)
+    assert float(share_rate.sum()) * 0.5**2 == pytest.approx(expected, rel=0.02)
