@@ -494,6 +494,7 @@ def optimize(
     v_lo = np.concatenate([lo, clamp_lo / CLAMP_UNIT_MM])
     v_hi = np.concatenate([hi, clamp_hi / CLAMP_UNIT_MM])
     trust = settings.distance_trust
+    smallest = settings.distance_trust / 8  # three halvings
     frozen = [q for q, key in enumerate(keys) if key in clamp_keys]
     for it in range(1, settings.distance_steps + 1):
         if chosen.distance.max_mm <= tol:
@@ -519,7 +520,7 @@ def optimize(
         J[:, n_psi:] *= CLAMP_UNIT_MM
         base_v = np.concatenate([base.psi, base_edges / CLAMP_UNIT_MM])
         improved = False
-        while trust >= settings.distance_trust / 8 - 1e-12:
+        while trust >= smallest - 1e-12:
             lower = np.maximum(v_lo - base_v, -trust)
             upper = np.minimum(v_hi - base_v, trust)
             lower[frozen] = upper[frozen] = 0.0  # a clamped patch moves by its clamp alone
@@ -546,8 +547,8 @@ def optimize(
                 history.append(_record(len(history), chosen, trust, started, "distance"))
                 if gain > 0.75:
                     trust = min(2 * trust, settings.distance_trust)
-                elif gain < 0.25:
-                    trust /= 2
+                elif gain < 0.25:  # still a decrease: the next step may take the smallest box
+                    trust = max(trust / 2, smallest)
                 break
             # the same linearisation, a smaller box: the programme gives a different step
             trust /= 2
