@@ -141,6 +141,8 @@ class FoldEval:
     #: the requested clamp edges (mm) of the clamped curved patches, None: the mapper's (every
     #: fold of the phi phase)
     clamps: Array | None = field(default=None, compare=False, repr=False)
+    #: the lookup family put first where it covers (None: the lookup's own choice)
+    family: str | None = field(default=None, compare=False, repr=False)
     #: the gradient tolerance it was solved to
     tol: float = 1e-6
     #: the first printing check its layout fails (resin on the film, features and gaps of
@@ -378,20 +380,24 @@ def optimize(
     clamp_lo = np.full(len(clamp_keys), MIN_FEATURE_MM)
     clamp_hi = np.full(len(clamp_keys), codes.patch_size_mm - PATTERN_CLEARANCE_MM)
 
-    def codes_with(psi: Array, edges: Array | None) -> Codes:
+    def codes_with(psi: Array, edges: Array | None, family: str | None) -> Codes:
         return codes_for(
             codes,
             calibration,
             dict(zip(keys, psi.tolist(), strict=True)),
-            prefer,
+            family,
             None if edges is None else dict(zip(clamp_keys, edges.tolist(), strict=True)),
         )
 
     def evaluate(
-        psi: Array, warm: FoldEval | None, edges: Array | None = None
+        psi: Array, warm: FoldEval | None, edges: Array | None = None, *, family: str | None
     ) -> tuple[FoldEval, Array]:
-        ev = fold_part(codes_with(psi, edges), calibration, material, target, settings, warm)
-        ev = replace(ev, psi=psi.copy(), clamps=None if edges is None else edges.copy())
+        """The fold at ``psi`` (and clamp ``edges``) with the lookup's ``family`` first."""
+        made = codes_with(psi, edges, family)
+        ev = fold_part(made, calibration, material, target, settings, warm)
+        ev = replace(
+            ev, psi=psi.copy(), clamps=None if edges is None else edges.copy(), family=family
+        )
         return ev, np.array([ev.phi[k] for k in keys]) - design
 
     def polished(ev: FoldEval) -> FoldEval:
@@ -399,10 +405,10 @@ def optimize(
         if ev.tol <= settings.tol:
             return ev
         fine = fold_part(ev.codes, calibration, material, target, settings, ev, settings.tol)
-        return replace(fine, psi=ev.psi, clamps=ev.clamps)
+        return replace(fine, psi=ev.psi, clamps=ev.clamps, family=ev.family)
 
     psi = design.copy()
-    current, residual = evaluate(psi, None)
+    current, residual = evaluate(psi, None, family=None)
     open_loop = chosen = current
     # the family is a discrete choice the phi loop cannot make: fold the open-loop codes once
     # with each other family first where it covers, and start from the closest (by rms)
@@ -411,7 +417,7 @@ def optimize(
     others = alternative_families(calibration, patches) if current.distance.max_mm > tol else []
     for label in others:  # (an open loop within the tolerance stops at once)
         prefer = label
-        alt, alt_residual = evaluate(psi, None)
+        alt, alt_residual = evaluate(psi, None, family=label)
         tried.append({"family": label, **_distance_json(alt)})
         progress(
             f"optimize 0: '{label}' first: max {alt.distance.max_mm:.3f} mm, "
@@ -433,6 +439,7 @@ def optimize(
                                           strict=True)), most) == current.codes:  # fmt: skip
             prefer = most
     # and the patches of that family stay within its reach
+    lo_all, hi_all = lo, hi
     lo, hi = _family_bounds(calibration, patches, prefer, lo, hi)
     # a rim patch the outline leaves too little of has no caliper reading: it keeps its pattern
     readable = np.isfinite(residual)
@@ -458,7 +465,7 @@ def optimize(
                 # patches the caliper cannot read follow the readable ones' mean correction
                 ratio = float(np.median(trial[readable] / design[readable]))
                 trial = np.where(readable, trial, np.clip(design * ratio, lo, hi))
-            candidate, trial_residual = evaluate(trial, current)
+            candidate, trial_residual = evaluate(trial, current, family=prefer)
             trial_residual = np.where(readable & np.isfinite(trial_residual), trial_residual, 0.0)
             dpsi = trial - psi
             if float(dpsi @ dpsi) > 1e-12:
@@ -491,8 +498,6 @@ def optimize(
     # phase ended at 1.721 mm (least squares) or 1.571 mm (this programme), without it at
     # 1.539 / 1.552 mm (measured with the exact-area derivatives of sim/sensitivity.py)
     n_psi = len(keys)
-    v_lo = np.concatenate([lo, clamp_lo / CLAMP_UNIT_MM])
-    v_hi = np.concatenate([hi, clamp_hi / CLAMP_UNIT_MM])
     trust = settings.distance_trust
     smallest = settings.distance_trust / 8  # three halvings
     frozen = [q for q, key in enumerate(keys) if key in clamp_keys]
@@ -504,13 +509,18 @@ def optimize(
         base = chosen = polished(chosen)
         assert base.psi is not None
         base_edges = clamp_start if base.clamps is None else base.clamps
-        base_psi = base.psi
+        base_psi, family = base.psi, base.family
+        # the fold kept may be of another family than the phi phase's (one of the family
+        # trials, closest by the max): its derivatives, trials and bounds are that family's
+        f_lo, f_hi = _family_bounds(calibration, patches, family, lo_all, hi_all)
+        v_lo = np.concatenate([f_lo, clamp_lo / CLAMP_UNIT_MM])
+        v_hi = np.concatenate([f_hi, clamp_hi / CLAMP_UNIT_MM])
 
-        def codes_at(values: Array, edges: Array = base_edges) -> Codes:
-            return codes_with(values, edges)
+        def codes_at(values: Array, edges: Array = base_edges, f: str | None = family) -> Codes:
+            return codes_with(values, edges, f)
 
-        def codes_at_edges(edges: Array, psi: Array = base_psi) -> Codes:
-            return codes_with(psi, edges)
+        def codes_at_edges(edges: Array, psi: Array = base_psi, f: str | None = family) -> Codes:
+            return codes_with(psi, edges, f)
 
         assert base.solver is not None
         extra = clamp_weight_derivatives(
@@ -527,7 +537,7 @@ def optimize(
             step, predicted = minimax_step(d, J, lower, upper)
             trial = np.clip(base_v + step, v_lo, v_hi)
             trial_edges = trial[n_psi:] * CLAMP_UNIT_MM if clamp_keys else None
-            candidate, _ = evaluate(trial[:n_psi], base, trial_edges)
+            candidate, _ = evaluate(trial[:n_psi], base, trial_edges, family=base.family)
             progress(
                 f"optimize distance {it}: trust {trust:.4f}: max {float(d.max()):.3f} -> "
                 f"{candidate.distance.max_mm:.3f} mm (the linear model {predicted:.3f}), mean "

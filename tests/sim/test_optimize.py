@@ -249,6 +249,12 @@ def test_the_distance_phase_moves_the_clamps() -> None:
     # a clamped patch moves by its clamp alone: its requested phi is the designed one
     assert result.best.psi is not None
     assert result.best.psi == pytest.approx([p.phi for p in tunable(codes)])
+    # and the kept codes are the ones its record says: its family first, its phi, its clamps
+    # (the family trials' fold may be kept, whose family need not be the phi phase's)
+    psi = dict(zip([p.key for p in tunable(codes)], result.best.psi.tolist(), strict=True))
+    edges = dict(zip([p.key for p in clamped], result.best.clamps.tolist(), strict=True))
+    again = codes_for(codes, calibration, psi, result.best.family, edges)
+    assert result.codes == again
 
 
 @hypothesis.settings(max_examples=30, deadline=None)
