@@ -204,8 +204,9 @@ def exact_share(
     if resin.is_empty():
         return share
     cell = mf.CrossSection.square((h[0], h[1]), center=True)
-    row = mf.CrossSection.square((float(xs[-1] - xs[0]) + h[0], h[1]), center=True)
-    mid_x = float(xs[0] + xs[-1]) / 2
+    lo, hi = float(np.min(xs)), float(np.max(xs))  # the strip spans every cell, any order
+    row = mf.CrossSection.square((hi - lo + h[0], h[1]), center=True)
+    mid_x = (lo + hi) / 2
     for j, y in enumerate(ys):
         strip = resin ^ row.translate((mid_x, float(y)))  # one row first: cells see less
         if strip.is_empty():

@@ -99,7 +99,7 @@ class OptimizeSettings:
             the two-level Newton-type inverse, refreshed when the steps cost twice as much).
         distance_steps: steps on the fold's distance to the target at most, after the
             caliper-phi loop (sim/sensitivity.py, :func:`minimax_step`; 0 = none). The bowl's
-            max went 1.834 -> 1.552 mm in 5 steps (docs/inverse-design.md).
+            max went 1.834 -> 1.551 mm in 5 steps (docs/inverse-design.md).
         distance_trust: the largest box of such a step: the change of any patch's requested
             phi (or clamp edge over CLAMP_UNIT_MM); halved down to an eighth of it when no step
             lowers the max, doubled back when a step gives over 3/4 of the modelled decrease.
@@ -495,12 +495,13 @@ def optimize(
     # phase 2: the distances themselves, with the fold's own sensitivities, over each clamp's
     # edge (in units of CLAMP_UNIT_MM, so one box bounds it and the phi) and the requested phi
     # of each patch without a clamp. A clamped patch's phi stays: on the bowl, with it the
-    # phase ended at 1.721 mm (least squares) or 1.571 mm (this programme), without it at
-    # 1.539 / 1.552 mm (measured with the exact-area derivatives of sim/sensitivity.py)
+    # phase ended at 1.721 mm (least squares) or 1.571 mm (this programme, its step shortened),
+    # without it at 1.539 / 1.551 mm (with the exact-area derivatives of sim/sensitivity.py)
     n_psi = len(keys)
     trust = settings.distance_trust
     smallest = settings.distance_trust / 8  # three halvings
     frozen = [q for q, key in enumerate(keys) if key in clamp_keys]
+    live = np.array([key not in clamp_keys for key in keys])  # the phi the phase moves
     for it in range(1, settings.distance_steps + 1):
         if chosen.distance.max_mm <= tol:
             break
@@ -526,7 +527,7 @@ def optimize(
         extra = clamp_weight_derivatives(
             base.mesh, base.solver.weights, codes_at_edges, base_edges, clamp_keys
         )
-        d, J = distance_jacobian(base, codes_at, base.psi, keys, target, extra)
+        d, J = distance_jacobian(base, codes_at, base.psi, keys, target, extra, live)
         J[:, n_psi:] *= CLAMP_UNIT_MM
         base_v = np.concatenate([base.psi, base_edges / CLAMP_UNIT_MM])
         improved = False
@@ -535,6 +536,10 @@ def optimize(
             upper = np.minimum(v_hi - base_v, trust)
             lower[frozen] = upper[frozen] = 0.0  # a clamped patch moves by its clamp alone
             step, predicted = minimax_step(d, J, lower, upper)
+            if predicted > float(d.max()) - DISTANCE_DECREASE_MM:
+                # the model sees no decrease in this box, nor will it in a smaller one
+                progress(f"optimize distance {it}: the linear model lowers the max by nothing")
+                break
             trial = np.clip(base_v + step, v_lo, v_hi)
             trial_edges = trial[n_psi:] * CLAMP_UNIT_MM if clamp_keys else None
             candidate, _ = evaluate(trial[:n_psi], base, trial_edges, family=base.family)
@@ -547,7 +552,10 @@ def optimize(
             lost = [k for k in clamp_keys if not _clamp_of(candidate.codes, k)]
             if lost:
                 progress(f"optimize distance {it}: loses the clamp of {lost[0]}")
-            elif candidate.printable and candidate.distance.max_mm < chosen.distance.max_mm:
+            elif (
+                candidate.printable
+                and candidate.distance.max_mm < chosen.distance.max_mm - DISTANCE_DECREASE_MM
+            ):
                 # the box follows the gain: the share of the modelled decrease the fold gave
                 gain = (base.distance.max_mm - candidate.distance.max_mm) / max(
                     base.distance.max_mm - predicted, 1e-9
@@ -555,10 +563,7 @@ def optimize(
                 chosen = candidate
                 improved = True
                 history.append(_record(len(history), chosen, trust, started, "distance"))
-                if gain > 0.75:
-                    trust = min(2 * trust, settings.distance_trust)
-                elif gain < 0.25:  # still a decrease: the next step may take the smallest box
-                    trust = max(trust / 2, smallest)
+                trust = next_trust(trust, gain, smallest, settings.distance_trust)
                 break
             # the same linearisation, a smaller box: the programme gives a different step
             trust /= 2
@@ -587,6 +592,9 @@ def optimize(
     )
 
 
+#: The least fall of the max distance (mm) that counts as one: a step is kept, or tried, only
+#: for more (a zero step re-folds the same layout to within rounding).
+DISTANCE_DECREASE_MM: float = 1e-4
 #: mm per unit of a step's |component| that :func:`minimax_step` charges, to break ties.
 MINIMAX_TIE: float = 1e-6
 
@@ -599,25 +607,43 @@ def minimax_step(d: Array, J: Array, lower: Array, upper: Array) -> tuple[Array,
     lets the few largest, which set the Hausdorff max, move the other way.
 
     A tie-break of MINIMAX_TIE mm per unit of |step| keeps a variable the max does not depend
-    on at 0, where a bare programme may put it anywhere in its box."""
+    on at 0 (or at the bound nearest 0), where a bare programme may put it anywhere in its box.
+    A programme HiGHS cannot solve gives the zero step clipped to the box."""
     from scipy.optimize import linprog
 
     reach = np.abs(J) @ np.maximum(np.abs(lower), np.abs(upper))
     rows = np.flatnonzero(d + reach >= float((d - reach).max()))
-    n = J.shape[1]
-    # variables: the step's positive and negative parts (n each), then the max t
-    cost = np.concatenate([np.full(2 * n, MINIMAX_TIE), [1.0]])
-    a_ub = np.hstack([J[rows], -J[rows], -np.ones((len(rows), 1))])
+    n, k = J.shape[1], len(rows)
+    eye = np.eye(n)
+    # variables: the step (n), its magnitudes u >= |step| (n), then the max t
+    cost = np.concatenate([np.zeros(n), np.full(n, MINIMAX_TIE), [1.0]])
+    a_ub = np.block(
+        [
+            [J[rows], np.zeros((k, n)), -np.ones((k, 1))],
+            [eye, -eye, np.zeros((n, 1))],
+            [-eye, -eye, np.zeros((n, 1))],
+        ]
+    )
+    b_ub = np.concatenate([-d[rows], np.zeros(2 * n)])
     bounds = (
-        [(0.0, max(float(b), 0.0)) for b in upper]
-        + [(0.0, max(-float(a), 0.0)) for a in lower]
+        [(float(a), float(b)) for a, b in zip(lower, upper, strict=True)]
+        + [(0.0, None)] * n
         + [(None, None)]
     )
-    result = linprog(cost, A_ub=a_ub, b_ub=-d[rows], bounds=bounds, method="highs")
-    if result.status != 0:
-        return np.zeros(n), float(d.max())
-    step = np.asarray(result.x[:n] - result.x[n : 2 * n])
+    result = linprog(cost, A_ub=a_ub, b_ub=b_ub, bounds=bounds, method="highs")
+    step = np.asarray(result.x[:n]) if result.status == 0 else np.clip(np.zeros(n), lower, upper)
     return step, float((d + J @ step).max())
+
+
+def next_trust(trust: float, gain: float, smallest: float, largest: float) -> float:
+    """The distance phase's box after a step that gave ``gain`` of its modelled decrease: twice
+    as large over 3/4 (up to ``largest``), half as large under 1/4, never under twice the
+    ``smallest``, so that the next linearisation tries two boxes at least."""
+    if gain > 0.75:
+        trust = 2 * trust
+    elif gain < 0.25:
+        trust = trust / 2
+    return min(largest, max(trust, 2 * smallest))
 
 
 def _clamp_of(codes: Codes, key: Key) -> float | None:
@@ -682,21 +708,25 @@ def distance_jacobian(
     keys: list[Key],
     target: tuple[Array, NDArray[np.int64]],
     extra: Sequence[tuple[NDArray[np.int64], Array]] = (),
+    live: NDArray[np.bool_] | None = None,
 ) -> tuple[Array, Array]:
     """(d, J): both sides of the distance between the aligned fold and the target -- every
     mid-surface vertex's distance to the target, then every target vertex's to the fold (mm),
     as the Hausdorff figures are two-sided -- and their derivatives (k, P + Q) with respect to
     each patch's requested phi and to the Q parameters whose weight derivatives are ``extra``
     (a clamp's edge: per mm), from the fold's own sensitivities (sim/sensitivity.py: one solve
-    with the prefactored Hessian per parameter). The alignment is held; closest points slide
-    (a target vertex follows its nearest fold vertex)."""
+    with the prefactored Hessian per parameter; a phi not ``live`` gets a zero column and no
+    solve). The alignment is held; closest points slide (a target vertex follows its nearest
+    fold vertex)."""
     from scipy.spatial import cKDTree
 
     assert ev.solver is not None
     used, tris = mid_surface(ev.mesh)
     aligned = ev.distance.aligned
     R, _ = align_rigid(ev.positions[used], aligned)
-    dweights = weight_derivatives(ev.mesh, ev.solver.weights, codes_at, psi, keys) + list(extra)
+    only = None if live is None else np.flatnonzero(live)
+    dweights = weight_derivatives(ev.mesh, ev.solver.weights, codes_at, psi, keys, only)
+    dweights += list(extra)
     dx = np.einsum("ij,pkj->pki", R, fold_sensitivities(ev.solver, ev.positions, dweights)[:, used])
     closest, d_fold = closest_points(target[0], target[1], aligned)
     normal = (aligned - closest) / np.maximum(d_fold, 1e-12)[:, None]

@@ -8,9 +8,10 @@ parameter psi_p moves the weights w_e of the resin elements its patch covers (th
 
     dx*/dpsi_p = -H^-1 dG/dpsi_p,   dG/dpsi_p = sum_e (dw_e/dpsi_p) S_e^T r_e,
 
-one solve with the projected Hessian per patch (:mod:`shrinkfold.sim.hessian`, factorised once
-at x*), no extra fold. dw_e/dpsi_p is geometry only: the central difference of each cell's
-exact covered area between the patch's pattern at psi_p + delta and psi_p - delta. The mesh's
+one solve with the exact Hessian per patch (:mod:`shrinkfold.sim.hessian`, factorised once at
+x*; the projected one where the exact one is indefinite), no extra fold. dw_e/dpsi_p is
+geometry only: the central difference of each cell's exact covered area between the patch's
+pattern at psi_p + delta and psi_p - delta. The mesh's
 fills are sampled (so the model itself moves in small stairs); the derivative follows the area
 they sample. A cell the change would add (a bar widening into a cell it did not touch) has no
 resin element, and its rate goes to the nearest one that exists.
@@ -212,10 +213,12 @@ def weight_derivatives(
     codes_at: Callable[[Array], Codes],
     psi: Array,
     keys: Sequence[Key],
+    only: Sequence[int] | NDArray[np.int64] | None = None,
 ) -> list[tuple[NDArray[np.int64], Array]]:
     """Per tunable patch: (elements, dw/dpsi) of the resin elements on its pattern's side in its
     square, per unit of requested phi: the central difference over FILL_STEP (one-sided where
-    the other way changes the pattern's family).
+    the other way changes the pattern's family). Patches not in ``only`` (indices into
+    ``keys``; default all) get no elements.
 
     Args:
         mesh: the folded part's mesh (its fills are the shares at ``psi``).
@@ -225,10 +228,11 @@ def weight_derivatives(
         keys: the P patches.
     """
     base = codes_at(psi)
+    wanted = set(range(len(keys)) if only is None else (int(i) for i in only))
     out = []
     for p, key in enumerate(keys):
         pattern = base.patch(*key).pattern
-        if pattern is None or pattern.kind == "none":
+        if p not in wanted or pattern is None or pattern.kind == "none":
             out.append((np.zeros(0, np.int64), np.zeros(0)))
             continue
         moves: list[Point] = []

@@ -66,6 +66,10 @@ def test_exact_share_is_the_covered_area_of_every_cell(
     assert np.all((share >= 0) & (share <= 1 + 1e-9))
     sampled = covered_share([square], centres, centres, (h, h), samples=64)
     assert np.abs(share - sampled).max() < 4 / 64
+    # cells in any order: the same shares, in that order
+    order = np.random.default_rng(int(size * 1000)).permutation(len(centres))
+    shuffled = exact_share([square], centres[order], centres[::-1], (h, h))
+    assert shuffled == pytest.approx(share[::-1][:, order], abs=1e-12)
 
 
 def test_fold_follows_the_bar_width_between_element_steps() -> None:

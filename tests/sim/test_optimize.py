@@ -257,21 +257,57 @@ def test_the_distance_phase_moves_the_clamps() -> None:
     assert result.codes == again
 
 
-@hypothesis.settings(max_examples=30, deadline=None)
-@hypothesis.given(st.integers(0, 10_000), st.integers(1, 4), st.integers(2, 40))
-def test_minimax_step_is_the_lowest_linear_max_in_its_box(seed: int, n: int, k: int) -> None:
-    # the programme's step lies in the box, its reported max is the linear model's max there,
-    # and no point of the box (corners and random points) has a lower one
+@hypothesis.settings(max_examples=40, deadline=None)
+@hypothesis.given(st.integers(0, 10_000), st.integers(1, 4), st.integers(2, 40), st.booleans())
+def test_minimax_step_is_the_lowest_linear_max_in_its_box(
+    seed: int, n: int, k: int, about_zero: bool
+) -> None:
+    # the programme's step lies in the box (which need not hold 0), its reported max is the
+    # linear model's max there, and no point of the box (corners, random points) is lower
     from shrinkfold.sim.optimize import minimax_step
 
     rng = np.random.default_rng(seed)
     d = rng.uniform(0.0, 2.0, k)
     J = rng.normal(0.0, 10.0, (k, n))
-    lower, upper = -rng.uniform(0.001, 0.05, n), rng.uniform(0.001, 0.05, n)
+    if about_zero:
+        lower, upper = -rng.uniform(0.001, 0.05, n), rng.uniform(0.001, 0.05, n)
+    else:
+        lower = rng.uniform(-0.05, 0.05, n)
+        upper = lower + rng.uniform(0.0, 0.05, n)
     step, predicted = minimax_step(d, J, lower, upper)
     assert np.all(step >= lower - 1e-9) and np.all(step <= upper + 1e-9)
     assert predicted == pytest.approx(float((d + J @ step).max()), abs=1e-7)
     corners = np.array(np.meshgrid(*zip(lower, upper, strict=True))).reshape(n, -1).T
     inside = lower + rng.uniform(0, 1, (500, n)) * (upper - lower)
-    others = (d[None, :] + np.concatenate([corners, inside, np.zeros((1, n))]) @ J.T).max(axis=1)
+    others = (d[None, :] + np.concatenate([corners, inside]) @ J.T).max(axis=1)
     assert predicted <= others.min() + 1e-7
+
+
+def test_minimax_step_leaves_an_idle_variable_at_rest() -> None:
+    # a variable no distance depends on stays at 0, or at its bound nearest 0
+    from shrinkfold.sim.optimize import minimax_step
+
+    d = np.array([1.0, 0.8])
+    J = np.array([[2.0, 0.0, 0.0], [-1.0, 0.0, 0.0]])
+    step, predicted = minimax_step(d, J, np.array([-0.1, -0.1, 0.02]), np.array([0.1, 0.1, 0.05]))
+    assert step[1] == pytest.approx(0.0, abs=1e-9) and step[2] == pytest.approx(0.02)
+    # the first: 1 + 2 s = 0.8 - s at s = -0.0667
+    assert step[0] == pytest.approx(-0.2 / 3, abs=1e-7)
+    assert predicted == pytest.approx(1.0 - 0.4 / 3, abs=1e-7)
+
+
+@pytest.mark.parametrize(
+    ("trust", "gain", "expected"),
+    [
+        (0.01, 0.9, 0.02),  # a good model: twice the box
+        (0.02, 0.9, 0.02),  # ... up to the largest
+        (0.01, 0.5, 0.01),  # a fair one: the same box
+        (0.01, 0.1, 0.005),  # a poor one: half the box
+        (0.005, 0.1, 0.005),  # ... never under twice the smallest (0.0025)
+        (0.0025, 0.5, 0.005),  # after a step in the smallest box, two boxes again
+    ],
+)
+def test_next_trust_follows_the_gain(trust: float, gain: float, expected: float) -> None:
+    from shrinkfold.sim.optimize import next_trust
+
+    assert next_trust(trust, gain, 0.0025, 0.02) == pytest.approx(expected)

@@ -24,6 +24,22 @@ def solved(model: Model) -> tuple[ShapeMatchingSolver, np.ndarray]:
     return solver, result.state.positions
 
 
+def boundary_distance(points: np.ndarray, rings: list[np.ndarray]) -> np.ndarray:
+    """(n,) distance of each point (n, 2) to the nearest edge of the rings (mm)."""
+    best = np.full(len(points), np.inf)
+    for ring in rings:
+        a, b = ring, np.roll(ring, -1, axis=0)
+        ab = b - a
+        t = ((points[:, None, :] - a[None]) * ab[None]).sum(-1) / (ab * ab).sum(-1)[None]
+        foot = a[None] + np.clip(t, 0.0, 1.0)[..., None] * ab[None]
+        best = np.minimum(best, np.linalg.norm(points[:, None, :] - foot, axis=2).min(axis=1))
+    return best
+
+
+def element_centres_xy(mesh, elements: np.ndarray) -> np.ndarray:  # type: ignore[no-untyped-def]
+    return np.asarray(mesh.vertices[mesh.hexes[elements]].mean(axis=1)[:, :2])
+
+
 def pair_lengths(x: np.ndarray, pairs: np.ndarray) -> np.ndarray:
     """Rigid-invariant figures of a fold: distances between vertex pairs (mm)."""
     return np.asarray(np.linalg.norm(x[pairs[:, 0]] - x[pairs[:, 1]], axis=1))
@@ -92,6 +108,12 @@ def test_clamp_derivative_follows_the_clamps_area(edge: float) -> None:
     top = mesh.kind[elements] == RESIN_TOP
     area_rate = float(share_rate[top].sum()) * 0.5**2
     assert area_rate == pytest.approx(2 * edge, rel=0.1)
+    # the rate sits where the clamp's sides are: within a cell of them, on all four
+    moving = elements[top & (np.abs(share_rate) > 1e-9)]
+    centre = element_centres_xy(mesh, moving) - 5.0
+    reach = np.abs(centre).max(axis=1)
+    assert np.all(np.abs(reach - edge / 2) <= 0.5 + 1e-9)
+    assert all((c > 0).any() and (c < 0).any() for c in centre.T)
     # on the bottom the cross's arms are resin already where they cross the clamp's sides
     bottom = float(share_rate[mesh.kind[elements] == RESIN_BOTTOM].sum()) * 0.5**2
     assert 0 < bottom < area_rate
@@ -127,3 +149,10 @@ def test_phi_derivative_follows_the_patterns_area(dual: bool, psi: float) -> Non
     expected = (area(psi + FILL_STEP) - area(psi - FILL_STEP)) / (2 * FILL_STEP)
     assert abs(expected) > 1.0  # the step does move the pattern (mm^2 per unit phi)
     assert float(share_rate.sum()) * 0.5**2 == pytest.approx(expected, rel=0.02)
+    # and it sits where the pattern's edges are: within a cell of them
+    codes = codes_at(np.array([psi]))
+    rings = [r for q in patch_pattern(codes.patch(0, 0), 10.0, film_section(codes)).to_polygons()
+             for r in [np.asarray(q)]]  # fmt: skip
+    moving = elements[np.abs(share_rate) > 1e-9]
+    assert len(moving) > 4
+    assert boundary_distance(element_centres_xy(mesh, moving), rings).max() <= 0.5 + 1e-9
