@@ -54,6 +54,7 @@ class MetricPlan:
         gain_max: g_max, the largest gain a printable clamp gives.
         shortfall: the part of the range no clamp reaches, s_hi / s_lo / g_max - 1 (0 when
             the range fits).
+        need: s_hi / s_lo, the range of shrink ratios the target's patches need.
     """
 
     scale: Array
@@ -61,6 +62,17 @@ class MetricPlan:
     gain: float
     gain_max: float
     shortfall: float
+    need: float = 1.0
+
+    def describe(self) -> str:
+        """One line: the shrink range the target needs against the one the clamps reach."""
+        return (
+            f"the target's patches need shrink ratios {100 * (self.need - 1):.1f} % apart (the "
+            f"flattening's scale between its {100 * SCALE_QUANTILES[0]:g} % and "
+            f"{100 * SCALE_QUANTILES[1]:g} % quantiles); the clamps reach "
+            f"{100 * (self.gain_max - 1):.1f} % (the largest printable clamp against the bare "
+            f"film)"
+        )
 
 
 def triangle_scale(vertices: Array, faces: NDArray[np.int64], uv: Array) -> tuple[Array, Array]:
@@ -88,7 +100,7 @@ def plan_metric(
     gain_max = curve.most / curve.bare
     need = hi / lo
     gain = hi if need <= gain_max else float(np.sqrt(hi * lo * gain_max))
-    return MetricPlan(scale, weights, gain, gain_max, max(0.0, need / gain_max - 1.0))
+    return MetricPlan(scale, weights, gain, gain_max, max(0.0, need / gain_max - 1.0), need)
 
 
 def patch_clamps(

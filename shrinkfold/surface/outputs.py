@@ -14,6 +14,7 @@ from shrinkfold.checks import Check
 from shrinkfold.errors import atomic_write_bytes
 from shrinkfold.surface.mapper import SurfaceMap, current
 from shrinkfold.surface.mesh import TriSurface
+from shrinkfold.surface.metric import MetricPlan
 
 #: Pixels per mm of ``distortion.png``, and its smallest width.
 PX_PER_MM: Final = 12.0
@@ -119,6 +120,8 @@ def surface_checks(m: SurfaceMap | None = None) -> list[Check]:
     ]
     if m.surface.notes:
         out.append(Check("surface_repairs", True, "; ".join(m.surface.notes)))
+    if m.metric is not None:
+        out.append(metric_range_check(m.metric))
     for s in m.saddles:
         out.append(
             Check(
@@ -132,6 +135,27 @@ def surface_checks(m: SurfaceMap | None = None) -> list[Check]:
             )
         )
     return out
+
+
+#: A shortfall of the metric control's range below this (a share of the ratio) is not warned.
+METRIC_SHORTFALL_WARNING = 0.001
+
+
+def metric_range_check(plan: MetricPlan) -> Check:
+    """Whether the clamps reach the range of shrink the target needs (docs/patterns.md). Where
+    they do not, the cut's gain splits the shortfall between the patches that need the most
+    and the least shrink, so a dome comes out shallower than the target whatever the patterns
+    (the bowl's loop pushes its centre clamp to the largest one)."""
+    if plan.shortfall <= METRIC_SHORTFALL_WARNING:
+        return Check("metric_range", True, f"{plan.describe()}: within reach")
+    return Check(
+        "metric_range",
+        False,
+        f"{plan.describe()}: {100 * plan.shortfall:.1f} % is out of reach, split between the "
+        f"centre and the rim, so the fold will be flatter than the target (a film that "
+        f"shrinks more reaches further)",
+        severity="warning",
+    )
 
 
 def _max_stretch() -> float:

@@ -81,3 +81,29 @@ def test_metric_off_keeps_the_plain_layout() -> None:
     m = map_surface(cap(), name="t", patch_size_mm=10.0, record=False, metric=False)
     assert m.clamps == {} and m.gain == 1.0 and m.metric is None
     assert np.allclose(np.ptp(m.cut_uv, axis=0), np.ptp(m.flat.uv, axis=0) / R, rtol=1e-9)
+
+
+def test_the_metric_range_check_warns_where_the_clamps_cannot_reach() -> None:
+    # the gentle bowl's cap needs a range of shrink over the clamps' reach; a flatter cap not
+    from shrinkfold.surface.outputs import surface_checks
+
+    steep = map_surface(cap(radius=43.1, rim=25.0), name="t", patch_size_mm=10.0, record=False)
+    flat = map_surface(cap(radius=60.0, rim=25.0), name="t", patch_size_mm=10.0, record=False)
+    for m, reached in ((steep, False), (flat, True)):
+        assert m.metric is not None
+        lo, hi = (weighted_quantile(m.metric.scale, m.metric.weights, q) for q in (0.02, 0.98))
+        assert m.metric.need == pytest.approx(hi / lo)
+        assert (m.metric.need <= m.metric.gain_max) == reached
+        [check] = [c for c in surface_checks(m) if c.name == "metric_range"]
+        assert check.ok == reached and check.severity == ("error" if reached else "warning")
+        assert ("out of reach" in check.detail) != reached
+    assert f"{100 * steep.metric.shortfall:.1f} % is out of reach" in next(  # type: ignore[union-attr]
+        c.detail for c in surface_checks(steep) if c.name == "metric_range"
+    )
+
+
+def test_no_metric_range_check_without_clamps() -> None:
+    from shrinkfold.surface.outputs import surface_checks
+
+    m = map_surface(cylinder(), name="t", patch_size_mm=10.0, record=False)
+    assert not [c for c in surface_checks(m) if c.name == "metric_range"]
