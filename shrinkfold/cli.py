@@ -10,7 +10,10 @@ import sys
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import NoReturn
+from typing import TYPE_CHECKING, NoReturn
+
+if TYPE_CHECKING:
+    from shrinkfold.checks import Check
 
 UNITS = ("mm", "cm", "m", "in")
 
@@ -185,8 +188,27 @@ def _cmd_build(args: argparse.Namespace) -> int:
             f"--allow-failed-checks): {failed[0].message()}",
             file=sys.stderr,
         )
+    if not args.quiet:
+        for line in warning_lines(result.checks):
+            print(line, file=sys.stderr)
     print(result.out)
     return 0
+
+
+def warning_lines(checks: Sequence[Check]) -> list[str]:
+    """One stderr line per kind of warning in ``checks`` (the first one's detail, and how many
+    more patches have it): check.json has them all."""
+    from shrinkfold.errors import where_patch
+
+    warnings = [c for c in checks if not c.ok and c.severity == "warning"]
+    lines = []
+    for name in dict.fromkeys(c.name for c in warnings):
+        same = [c for c in warnings if c.name == name]
+        first = same[0]
+        where = f" at {where_patch(*first.patch)}" if first.patch else ""
+        more = f" (and {len(same) - 1} more like it)" if len(same) > 1 else ""
+        lines.append(f"shrinkfold: warning: {name}{where}: {first.detail}{more} (check.json)")
+    return lines
 
 
 def _cmd_codes(args: argparse.Namespace) -> int:

@@ -70,12 +70,33 @@ def test_flower_folds_both_ways_with_resin_on_both_sides(
 
 def test_saddle_is_coded_one_axis_with_warnings(cli: Callable[..., Run], tmp_path: Path) -> None:
     out = tmp_path / "s"
-    codes = _build(cli, "saddle", out)
+    run = cli("build", DESIGNS / "saddle.py", "-o", out, "--skip", "sim,masks,report")
+    assert run.returncode == 0, run.stderr
+    codes = json.loads((out / "codes.json").read_text())
     assert {p["type"] for p in codes["patches"]} == {"one_axis"}
     checks = _checks(out)
     saddles = [c for c in checks["checks"] if c["name"] == "saddle"]
     assert saddles and all(c.get("severity") == "warning" for c in saddles)
     assert checks["ok"]
+    # the console names each kind of warning once, and how many more patches have it
+    lines = [ln for ln in run.stderr.splitlines() if ln.startswith("shrinkfold: warning: saddle")]
+    assert len(lines) == 1
+    assert lines[0].endswith(f"(and {len(saddles) - 1} more like it) (check.json)")
+
+
+def test_bowl_warns_that_its_metric_is_out_of_reach(
+    cli: Callable[..., Run], tmp_path: Path
+) -> None:
+    out = tmp_path / "b"
+    run = cli("build", DESIGNS / "bowl.py", "-o", out, "--skip", "sim,masks,report")
+    assert run.returncode == 0, run.stderr
+    [check] = [c for c in _checks(out)["checks"] if c["name"] == "metric_range"]
+    assert not check["ok"] and check["severity"] == "warning"
+    assert "6.3 % apart" in check["detail"] and "2.5 % is out of reach" in check["detail"]
+    assert f"shrinkfold: warning: metric_range: {check['detail']} (check.json)" in run.stderr
+    quiet = cli("build", DESIGNS / "bowl.py", "-o", tmp_path / "q", "--skip", "sim,masks,report",
+                "--quiet")  # fmt: skip
+    assert quiet.returncode == 0 and "warning" not in quiet.stderr
 
 
 def _cap_face(a: float = 13.5, h: float = 5.0) -> Any:
