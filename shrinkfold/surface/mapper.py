@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -31,7 +31,7 @@ from shrinkfold.surface import state
 from shrinkfold.surface.flatten import Flattening, flatten
 from shrinkfold.surface.measure import PatchReading, Sampler, read_patch
 from shrinkfold.surface.mesh import TriSurface, vertex_areas, vertex_normals
-from shrinkfold.surface.metric import MetricPlan, patch_clamps, plan_metric
+from shrinkfold.surface.metric import MetricPlan, patch_clamps, patch_scales, plan_metric
 
 
 @dataclass(frozen=True)
@@ -190,8 +190,11 @@ def map_surface(
         if gain == 1.0:
             break
         assert plan is not None and curve is not None
-        clamps = patch_clamps(plan, codes.patches, patch_size_mm, cut_uv[F].mean(axis=1), curve)
+        centroids = cut_uv[F].mean(axis=1)
+        clamps = patch_clamps(plan, codes.patches, patch_size_mm, centroids, curve)
         if clamps:
+            scales = patch_scales(plan, codes.patches, patch_size_mm, centroids).values()
+            plan = replace(plan, patch_need=max(scales) / min(scales))
             break
     result = SurfaceMap(
         name=name,

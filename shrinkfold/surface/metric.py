@@ -54,7 +54,9 @@ class MetricPlan:
         gain_max: g_max, the largest gain a printable clamp gives.
         shortfall: the part of the range no clamp reaches, s_hi / s_lo / g_max - 1 (0 when
             the range fits).
-        need: s_hi / s_lo, the range of shrink ratios the target's patches need.
+        need: s_hi / s_lo, the range of the triangles' scale.
+        patch_need: the range of the patches' scales s_p (the clamps act per patch: a range
+            within a patch no clamp can give), None until the patches are known.
     """
 
     scale: Array
@@ -63,15 +65,22 @@ class MetricPlan:
     gain_max: float
     shortfall: float
     need: float = 1.0
+    patch_need: float | None = None
+
+    @property
+    def patch_shortfall(self) -> float:
+        """The part of the patches' range no clamp reaches: patch_need / g_max - 1 (0: none)."""
+        return 0.0 if self.patch_need is None else max(0.0, self.patch_need / self.gain_max - 1)
 
     def describe(self) -> str:
-        """One line: the shrink range the target needs against the one the clamps reach."""
+        """One line: the shrink range the patches need against the one the clamps reach."""
+        need = self.need if self.patch_need is None else self.patch_need
         return (
-            f"the target's patches need shrink ratios {100 * (self.need - 1):.1f} % apart (the "
-            f"flattening's scale between its {100 * SCALE_QUANTILES[0]:g} % and "
-            f"{100 * SCALE_QUANTILES[1]:g} % quantiles); the clamps reach "
-            f"{100 * (self.gain_max - 1):.1f} % (the largest printable clamp against the bare "
-            f"film)"
+            f"the clamped patches need in-plane shrink ratios {100 * (need - 1):.1f} % apart "
+            f"(their flattening's scale; {100 * (self.need - 1):.1f} % triangle by triangle, "
+            f"between the {100 * SCALE_QUANTILES[0]:g} % and {100 * SCALE_QUANTILES[1]:g} % "
+            f"quantiles); the clamps reach {100 * (self.gain_max - 1):.1f} % (the largest "
+            f"printable clamp against the bare film)"
         )
 
 
@@ -126,20 +135,35 @@ def patch_clamps(
     if min(len({p.row for p in patches}), len({p.col for p in patches})) < MIN_PATCHES_ACROSS:
         return {}
     out: dict[tuple[int, int], float] = {}
-    for p in patches:
-        if p.type not in CLAMPED_TYPES:
-            continue
-        inside = np.all(np.abs(cut_centroids - np.asarray(p.center_mm)) < L / 2, axis=1)
-        w = plan.weights[inside]
-        if w.sum() <= 0:
-            continue
-        # the patch's scale from its areas: sqrt(sum flat / sum target)
-        s_p = float(np.sqrt((w * plan.scale[inside] ** 2).sum() / w.sum()))
+    for key, s_p in patch_scales(plan, patches, L, cut_centroids).items():
         gain = min(max(plan.gain / s_p, 1.0), plan.gain_max)
         edge = min(curve.edge_for(curve.bare * gain), max_clamp_mm(L))
         if edge > 0:
-            out[p.key] = round(edge, 3)
+            out[key] = round(edge, 3)
     return out
 
 
-__all__ = ["MetricPlan", "patch_clamps", "plan_metric", "triangle_scale", "weighted_quantile"]
+def patch_scales(
+    plan: MetricPlan, patches: Iterable[Patch], patch_size_mm: float, cut_centroids: Array
+) -> dict[tuple[int, int], float]:
+    """s_p per patch a clamp may go on (:data:`CLAMPED_TYPES`) that has triangles (their
+    cut-film centroids (m, 2) mm inside its square): sqrt(sum flat / sum target area)."""
+    out = {}
+    for p in patches:
+        if p.type not in CLAMPED_TYPES:
+            continue
+        inside = np.all(np.abs(cut_centroids - np.asarray(p.center_mm)) < patch_size_mm / 2, axis=1)
+        w = plan.weights[inside]
+        if w.sum() > 0:
+            out[p.key] = float(np.sqrt((w * plan.scale[inside] ** 2).sum() / w.sum()))
+    return out
+
+
+__all__ = [
+    "MetricPlan",
+    "patch_clamps",
+    "patch_scales",
+    "plan_metric",
+    "triangle_scale",
+    "weighted_quantile",
+]

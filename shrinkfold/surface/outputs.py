@@ -143,17 +143,15 @@ METRIC_SHORTFALL_WARNING = 0.001
 
 def metric_range_check(plan: MetricPlan) -> Check:
     """Whether the clamps reach the range of shrink the target needs (docs/patterns.md). Where
-    they do not, the cut's gain splits the shortfall between the patches that need the most
-    and the least shrink, so a dome comes out shallower than the target whatever the patterns
-    (the bowl's loop pushes its centre clamp to the largest one)."""
-    if plan.shortfall <= METRIC_SHORTFALL_WARNING:
+    they do not, no clamp edges give the patches their shrink, so a dome comes out shallower
+    than the target whatever the patterns (the bowl's centre clamp is the largest one)."""
+    if plan.patch_shortfall <= METRIC_SHORTFALL_WARNING:
         return Check("metric_range", True, f"{plan.describe()}: within reach")
     return Check(
         "metric_range",
         False,
-        f"{plan.describe()}: {100 * plan.shortfall:.1f} % is out of reach, split between the "
-        f"centre and the rim, so the fold will be flatter than the target (a film that "
-        f"shrinks more reaches further)",
+        f"{plan.describe()}: {100 * plan.patch_shortfall:.1f} % is out of reach, so the fold "
+        f"will be flatter than the target (a film that shrinks more reaches further)",
         severity="warning",
     )
 

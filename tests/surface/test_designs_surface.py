@@ -92,7 +92,8 @@ def test_bowl_warns_that_its_metric_is_out_of_reach(
     assert run.returncode == 0, run.stderr
     [check] = [c for c in _checks(out)["checks"] if c["name"] == "metric_range"]
     assert not check["ok"] and check["severity"] == "warning"
-    assert "6.3 % apart" in check["detail"] and "2.5 % is out of reach" in check["detail"]
+    assert "4.1 % apart" in check["detail"] and "0.4 % is out of reach" in check["detail"]
+    assert "the clamps reach 3.7 %" in check["detail"]
     assert f"shrinkfold: warning: metric_range: {check['detail']} (check.json)" in run.stderr
     quiet = cli("build", DESIGNS / "bowl.py", "-o", tmp_path / "q", "--skip", "sim,masks,report",
                 "--quiet")  # fmt: skip

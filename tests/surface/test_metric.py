@@ -13,7 +13,12 @@ from shrinkfold.calibration import load_calibration
 from shrinkfold.clamp import ClampCurve
 from shrinkfold.surface.flatten import flatten
 from shrinkfold.surface.mapper import map_surface
-from shrinkfold.surface.metric import plan_metric, triangle_scale, weighted_quantile
+from shrinkfold.surface.metric import (
+    patch_scales,
+    plan_metric,
+    triangle_scale,
+    weighted_quantile,
+)
 from shrinkfold.surface.validate import validate_surface
 from tests.surface.shapes import cap, cylinder, saddle
 
@@ -87,17 +92,23 @@ def test_the_metric_range_check_warns_where_the_clamps_cannot_reach() -> None:
     # the gentle bowl's cap needs a range of shrink over the clamps' reach; a flatter cap not
     from shrinkfold.surface.outputs import surface_checks
 
+    # (the small cap's triangles range wider than the clamps reach, its patches do not: the
+    # clamps act per patch, so that is the range that counts)
     steep = map_surface(cap(radius=43.1, rim=25.0), name="t", patch_size_mm=10.0, record=False)
     flat = map_surface(cap(radius=60.0, rim=25.0), name="t", patch_size_mm=10.0, record=False)
-    for m, reached in ((steep, False), (flat, True)):
-        assert m.metric is not None
+    small = map_surface(cap(radius=24.0, rim=13.5), name="t", patch_size_mm=10.0, record=False)
+    assert small.metric is not None and small.metric.need > small.metric.gain_max
+    for m, reached in ((steep, False), (flat, True), (small, True)):
+        assert m.metric is not None and m.metric.patch_need is not None
         lo, hi = (weighted_quantile(m.metric.scale, m.metric.weights, q) for q in (0.02, 0.98))
         assert m.metric.need == pytest.approx(hi / lo)
-        assert (m.metric.need <= m.metric.gain_max) == reached
+        scales = patch_scales(m.metric, m.codes.patches, 10.0, m.cut_uv[m.surface.faces].mean(1))
+        assert m.metric.patch_need == pytest.approx(max(scales.values()) / min(scales.values()))
+        assert (m.metric.patch_need <= m.metric.gain_max) == reached
         [check] = [c for c in surface_checks(m) if c.name == "metric_range"]
         assert check.ok == reached and check.severity == ("error" if reached else "warning")
         assert ("out of reach" in check.detail) != reached
-    assert f"{100 * steep.metric.shortfall:.1f} % is out of reach" in next(  # type: ignore[union-attr]
+    assert f"{100 * steep.metric.patch_shortfall:.1f} % is out of reach" in next(  # type: ignore[union-attr]
         c.detail for c in surface_checks(steep) if c.name == "metric_range"
     )
 
