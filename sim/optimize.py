@@ -67,11 +67,12 @@ from shrinkfold.checks import (
     check_neighbour_fusion,
     check_resin_inside,
 )
+from shrinkfold.clamp import max_clamp_mm
 from shrinkfold.codes import NO_PATTERN, Codes, Patch, pattern_json
 from shrinkfold.errors import ShrinkfoldError, atomic_write_bytes, atomic_write_text
 from shrinkfold.layout import attach_clamps, layout_from_codes, phase_lines, place_on_film
 from shrinkfold.lookup import reads_as_part
-from shrinkfold.rules import MIN_FEATURE_MM, PATTERN_CLEARANCE_MM
+from shrinkfold.rules import MIN_FEATURE_MM
 
 Array = NDArray[np.float64]
 Key = tuple[int, int]
@@ -378,7 +379,7 @@ def optimize(
     clamp_keys = [p.key for p in patches if _clamp_of(codes, p.key)]
     clamp_start = np.array([float(_clamp_of(codes, k) or 0.0) for k in clamp_keys])
     clamp_lo = np.full(len(clamp_keys), MIN_FEATURE_MM)
-    clamp_hi = np.full(len(clamp_keys), codes.patch_size_mm - PATTERN_CLEARANCE_MM)
+    clamp_hi = np.full(len(clamp_keys), max_clamp_mm(codes.patch_size_mm))
 
     def codes_with(psi: Array, edges: Array | None, family: str | None) -> Codes:
         return codes_for(
@@ -500,7 +501,6 @@ def optimize(
     n_psi = len(keys)
     trust = settings.distance_trust
     smallest = settings.distance_trust / 8  # three halvings
-    frozen = [q for q, key in enumerate(keys) if key in clamp_keys]
     live = np.array([key not in clamp_keys for key in keys])  # the phi the phase moves
     for it in range(1, settings.distance_steps + 1):
         if chosen.distance.max_mm <= tol:
@@ -534,7 +534,7 @@ def optimize(
         while trust >= smallest - 1e-12:
             lower = np.maximum(v_lo - base_v, -trust)
             upper = np.minimum(v_hi - base_v, trust)
-            lower[frozen] = upper[frozen] = 0.0  # a clamped patch moves by its clamp alone
+            lower[:n_psi][~live] = upper[:n_psi][~live] = 0.0  # a clamped patch: its clamp alone
             step, predicted = minimax_step(d, J, lower, upper)
             if predicted > float(d.max()) - DISTANCE_DECREASE_MM:
                 # the model sees no decrease in this box, nor will it in a smaller one
@@ -542,7 +542,7 @@ def optimize(
                 break
             trial = np.clip(base_v + step, v_lo, v_hi)
             trial_edges = trial[n_psi:] * CLAMP_UNIT_MM if clamp_keys else None
-            candidate, _ = evaluate(trial[:n_psi], base, trial_edges, family=base.family)
+            candidate, _ = evaluate(trial[:n_psi], base, trial_edges, family=family)
             progress(
                 f"optimize distance {it}: trust {trust:.4f}: max {float(d.max()):.3f} -> "
                 f"{candidate.distance.max_mm:.3f} mm (the linear model {predicted:.3f}), mean "

@@ -83,27 +83,39 @@ def _side_resin(codes: Codes, key: Key, side: str) -> tuple[Polygon, ...]:
     return polygons_of(resin)
 
 
+def _side_elements(mesh: HexMesh, codes: Codes, key: Key, side: str) -> NDArray[np.int64]:
+    """The resin elements on ``side`` (``"top"`` / ``"bottom"``) in patch ``key``'s square."""
+    kind = RESIN_BOTTOM if side == "bottom" else RESIN_TOP
+    return np.flatnonzero((mesh.kind == kind) & _in_square(mesh, codes, key, mesh.column))
+
+
+def _cell_shares(
+    mesh: HexMesh,
+    polygons: Sequence[Polygon],
+    cols: NDArray[np.int64],
+    share: Callable[..., Array] = covered_share,
+) -> Array:
+    """(c,) share of each cell column ``cols`` (c, 2) the polygons cover, by ``share`` on the
+    grid of the columns' rows and columns (the mesh's sampling by default, or exact_share)."""
+    hx, hy = cell_edges(mesh)
+    x0, y0 = mesh.origin
+    ix, iy = np.unique(cols[:, 0]), np.unique(cols[:, 1])
+    xs = np.asarray(x0 + (ix + 0.5) * hx, dtype=np.float64)
+    ys = np.asarray(y0 + (iy + 0.5) * hy, dtype=np.float64)
+    grid = share(polygons, xs, ys, (hx, hy))
+    return np.asarray(grid[np.searchsorted(iy, cols[:, 1]), np.searchsorted(ix, cols[:, 0])])
+
+
 def side_shares(
     mesh: HexMesh, codes: Codes, key: Key, side: str
 ) -> tuple[NDArray[np.int64], Array]:
     """(elements, share): the resin elements on ``side`` (``"top"`` / ``"bottom"``) in patch
     ``key``'s square and the share of each one's cell its resin there covers: the two-sided
     clamp, with the pattern where the pattern is on that side (the mesh's own sampling)."""
-    kind = RESIN_BOTTOM if side == "bottom" else RESIN_TOP
-    hx, hy = cell_edges(mesh)
-    x0, y0 = mesh.origin
-    elements = np.flatnonzero((mesh.kind == kind) & _in_square(mesh, codes, key, mesh.column))
+    elements = _side_elements(mesh, codes, key, side)
     if not len(elements):
         return elements, np.zeros(0)
-    polygons = _side_resin(codes, key, side)
-    cols = mesh.column[elements]
-    ix = np.unique(cols[:, 0])
-    iy = np.unique(cols[:, 1])
-    xs = np.asarray(x0 + (ix + 0.5) * hx, dtype=np.float64)
-    ys = np.asarray(y0 + (iy + 0.5) * hy, dtype=np.float64)
-    grid = covered_share(polygons, xs, ys, (hx, hy))
-    share = grid[np.searchsorted(iy, cols[:, 1]), np.searchsorted(ix, cols[:, 0])]
-    return elements, np.asarray(share, dtype=np.float64)
+    return elements, _cell_shares(mesh, _side_resin(codes, key, side), mesh.column[elements])
 
 
 def _weight_rate(
@@ -133,20 +145,6 @@ def _in_square(mesh: HexMesh, codes: Codes, key: Key, cols: NDArray[np.int64]) -
     )
 
 
-def _column_shares(
-    mesh: HexMesh, codes: Codes, key: Key, side: str, cols: NDArray[np.int64]
-) -> Array:
-    """(c,) exact share of each cell column ``cols`` that patch ``key``'s resin on ``side``
-    covers (its clamp, with its pattern where the pattern is on that side)."""
-    hx, hy = cell_edges(mesh)
-    x0, y0 = mesh.origin
-    ix, iy = np.unique(cols[:, 0]), np.unique(cols[:, 1])
-    xs = np.asarray(x0 + (ix + 0.5) * hx, dtype=np.float64)
-    ys = np.asarray(y0 + (iy + 0.5) * hy, dtype=np.float64)
-    grid = exact_share(_side_resin(codes, key, side), xs, ys, (hx, hy))
-    return np.asarray(grid[np.searchsorted(iy, cols[:, 1]), np.searchsorted(ix, cols[:, 0])])
-
-
 #: A parameter's value and the codes the patch's pattern has there.
 Point = tuple[float, Codes]
 
@@ -174,15 +172,15 @@ def _side_weight_rates(
     all_elements: list[NDArray[np.int64]] = []
     all_rates: list[Array] = []
     for side in sides:
-        elements, _ = side_shares(mesh, base, key, side)
+        elements = _side_elements(mesh, base, key, side)
         if not len(elements):
             continue
         rate = np.zeros(len(elements))
         if len(points) == 2 and len(cols):
             (a, codes_a), (b, codes_b) = points
             cell_rate = (
-                _column_shares(mesh, codes_a, key, side, cols)
-                - _column_shares(mesh, codes_b, key, side, cols)
+                _cell_shares(mesh, _side_resin(codes_a, key, side), cols, exact_share)
+                - _cell_shares(mesh, _side_resin(codes_b, key, side), cols, exact_share)
             ) / (a - b)
             live = np.flatnonzero(np.abs(cell_rate) > 1e-12)
             _, nearest = cKDTree(mesh.column[elements]).query(cols[live])

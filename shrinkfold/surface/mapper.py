@@ -190,11 +190,10 @@ def map_surface(
         if gain == 1.0:
             break
         assert plan is not None and curve is not None
-        centroids = cut_uv[F].mean(axis=1)
-        clamps = patch_clamps(plan, codes.patches, patch_size_mm, centroids, curve)
+        scales = patch_scales(plan, codes.patches, patch_size_mm, cut_uv[F].mean(axis=1))
+        clamps = patch_clamps(plan, codes.patches, patch_size_mm, scales, curve)
         if clamps:
-            scales = patch_scales(plan, codes.patches, patch_size_mm, centroids).values()
-            plan = replace(plan, patch_need=max(scales) / min(scales))
+            plan = replace(plan, patch_need=max(scales.values()) / min(scales.values()))
             break
     result = SurfaceMap(
         name=name,

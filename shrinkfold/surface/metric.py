@@ -16,7 +16,7 @@ s = 1 everywhere: g = 1 and no patch is clamped.
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -116,11 +116,11 @@ def patch_clamps(
     plan: MetricPlan,
     patches: Iterable[Patch],
     patch_size_mm: float,
-    cut_centroids: Array,
+    scales: Mapping[tuple[int, int], float],
     curve: ClampCurve,
 ) -> dict[tuple[int, int], float]:
-    """Clamp edge (mm) per patch that needs one, from its triangles (their cut-film centroids
-    (m, 2) mm inside the patch square): g_p = g / s_p, s_p the patch's area-weighted scale.
+    """Clamp edge (mm) per patch that needs one, from its scale s_p in ``scales``
+    (:func:`patch_scales`): g_p = g / s_p.
 
     Only dual-axis and flat patches are clamped, and only on a target whose curved patches are
     mostly (:data:`MIN_DUAL_SHARE`) dual-axis, a dome, at least :data:`MIN_PATCHES_ACROSS`
@@ -135,7 +135,7 @@ def patch_clamps(
     if min(len({p.row for p in patches}), len({p.col for p in patches})) < MIN_PATCHES_ACROSS:
         return {}
     out: dict[tuple[int, int], float] = {}
-    for key, s_p in patch_scales(plan, patches, L, cut_centroids).items():
+    for key, s_p in scales.items():
         gain = min(max(plan.gain / s_p, 1.0), plan.gain_max)
         edge = min(curve.edge_for(curve.bare * gain), max_clamp_mm(L))
         if edge > 0:
