@@ -288,6 +288,28 @@ def write_checks(checks: Iterable[Check], path: Path) -> None:
     atomic_write_text(path, json.dumps(summary(list(checks)), indent=1) + "\n")
 
 
+def read_checks(path: Path) -> list[Check]:
+    """The checks of a ``check.json`` that :func:`write_checks` wrote.
+
+    Raises:
+        ShrinkfoldError: the file is missing or is not such a file.
+    """
+    try:
+        raw = json.loads(path.read_text())
+        return [
+            Check(
+                name=str(c["name"]),
+                ok=bool(c["ok"]),
+                detail=str(c["detail"]),
+                patch=(int(c["patch"][0]), int(c["patch"][1])) if "patch" in c else None,
+                severity=cast(Severity, c.get("severity", "error")),
+            )
+            for c in raw["checks"]
+        ]
+    except (OSError, ValueError, KeyError, TypeError, IndexError) as exc:
+        raise ShrinkfoldError(f"{path}: not a check.json of shrinkfold ({exc})") from exc
+
+
 def first_failure(checks: Sequence[Check]) -> ShrinkfoldError | None:
     """The one-line error for a failed set of checks (None when all pass)."""
     failed = [c for c in checks if c.failed]

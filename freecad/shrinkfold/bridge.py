@@ -132,6 +132,16 @@ def build_with_overrides(design: Path, out: Path, overrides: Path, options: list
     return shrinkfold_main(["build", str(edited), "-o", str(out), "--quiet", *rest])
 
 
+def report_warnings(out: Path) -> None:
+    """The build's warnings on stderr, one line per kind (the CLI's lines: its ``--quiet``
+    runs here keep them to themselves), for the workbench to show."""
+    from shrinkfold.checks import read_checks
+    from shrinkfold.cli import warning_lines
+
+    for line in warning_lines(read_checks(out / "check.json")):
+        print(line, file=sys.stderr)
+
+
 def main(argv: list[str]) -> int:
     from shrinkfold.cli import main as shrinkfold_main
     from shrinkfold.errors import ShrinkfoldError
@@ -147,11 +157,13 @@ def main(argv: list[str]) -> int:
         code = build_with_overrides(Path(argv[1]), Path(argv[2]), Path(argv[4]), argv[5:])
         if code == 0:
             write_breps(Path(argv[2]))
+            report_warnings(Path(argv[2]))
         return code
     if len(argv) >= 3 and argv[0] == "build":
         code = shrinkfold_main(["build", argv[1], "-o", argv[2], "--quiet", *argv[3:]])
         if code == 0:
             write_breps(Path(argv[2]))
+            report_warnings(Path(argv[2]))
         return code
     print("usage: bridge.py params DESIGN | build DESIGN OUT [options]", file=sys.stderr)
     return 2

@@ -67,6 +67,7 @@ class SelfFoldingSheet:
             "build even when a design rule check fails (check.json says what)",
         )
         obj.addProperty("App::PropertyString", "Status", SHEET_GROUP, "last build's result")
+        _add_warnings(obj)
         obj.addProperty("App::PropertyString", "BuildFolder", SHEET_GROUP, "last good build")
         obj.addProperty("App::PropertyStringList", "BodyNames", SHEET_GROUP, "bodies in Shape")
         obj.addProperty("App::PropertyIntegerList", "BodySolids", SHEET_GROUP, "solids per body")
@@ -132,13 +133,14 @@ class SelfFoldingSheet:
     def execute(self, obj: Any) -> None:
         """Build the sheet; on failure report the CLI's line and keep the last good shape."""
         try:
-            folder, bodies = runner.build(
+            built = runner.build(
                 str(obj.DesignFile), self.assignments(obj), self.options(obj), self.overrides(obj)
             )
         except runner.PipelineError as exc:
             obj.Status = str(exc)
             App.Console.PrintError(f"{obj.Label}: {exc}\n")
             return
+        folder, bodies = built.folder, built.bodies
         solids, names, counts = [], [], []
         for body in bodies:
             shape = Part.Shape()
@@ -153,32 +155,61 @@ class SelfFoldingSheet:
         obj.Status = "ok: " + ", ".join(
             f"{b.name} {b.volume_mm3:.3f} mm^3 ({b.solids} solids)" for b in bodies
         )
+        _add_warnings(obj)
+        obj.Warnings = built.warnings
+        if built.warnings:
+            obj.Status += f"; {_count(built.warnings)} (Warnings)"
+        show_warnings(obj.Label, built.warnings)
         if previous and previous != str(folder) and Path(previous).name == "build":
             shutil.rmtree(Path(previous).parent, ignore_errors=True)
 
-    def build_with(self, obj: Any, skip: str, printer: str = "") -> Path:
+    def build_with(self, obj: Any, skip: str, printer: str = "") -> runner.Build:
         """A further build of the sheet as it stands (overrides included) with other stages,
-        e.g. ``skip="masks,report"`` to simulate; its folder. The shape is not touched.
+        e.g. ``skip="masks,report"`` to simulate. The shape is not touched; its warnings go to
+        the report view.
 
         Raises:
             runner.PipelineError: the CLI's one-line error.
         """
-        folder, _ = runner.build(
+        built = runner.build(
             str(obj.DesignFile),
             self.assignments(obj),
             self.options(obj, skip, printer),
             self.overrides(obj),
         )
-        return folder
+        show_warnings(obj.Label, built.warnings)
+        return built
 
     def onDocumentRestored(self, obj: Any) -> None:
         obj.Proxy = self
+        _add_warnings(obj)  # a sheet saved before the property existed
 
     def dumps(self) -> None:
         return None
 
     def loads(self, state: Any) -> None:
         return None
+
+
+def _add_warnings(obj: Any) -> None:
+    if "Warnings" not in obj.PropertiesList:
+        obj.addProperty(
+            "App::PropertyStringList",
+            "Warnings",
+            SHEET_GROUP,
+            "last build's warnings, one line per kind (check.json has them all)",
+        )
+        obj.setEditorMode("Warnings", 1)
+
+
+def _count(warnings: list[str]) -> str:
+    return f"{len(warnings)} warning{'s' if len(warnings) != 1 else ''}"
+
+
+def show_warnings(label: str, warnings: list[str]) -> None:
+    """A build's warnings in the report view, one line each."""
+    for line in warnings:
+        App.Console.PrintWarning(f"{label}: {line}\n")
 
 
 def body_shapes(obj: Any) -> dict[str, Any]:

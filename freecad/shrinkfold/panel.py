@@ -71,6 +71,8 @@ class SheetTaskPanel:
         self.masks_folder: Path | None = None
         self.masks_printer = ""
         self.print_proc: Any = None
+        #: the warnings of the last Simulate / Export / Print build
+        self.further_warnings: list[str] = []
         f = self.form
         f.rowSpin.valueChanged.connect(self.show_patch)
         f.colSpin.valueChanged.connect(self.show_patch)
@@ -112,6 +114,8 @@ class SheetTaskPanel:
         self.show_patch()
         if self.obj.Status and not self.obj.Status.startswith("ok"):
             self.form.statusLabel.setText(self.obj.Status)
+        elif getattr(self.obj, "Warnings", None):
+            self.form.statusLabel.setText("\n".join(self.obj.Warnings))
 
     def show_patch(self, *_: Any) -> None:
         """Fill the code editors from the selected patch of the last build."""
@@ -172,10 +176,12 @@ class SheetTaskPanel:
     # -- actions -----------------------------------------------------------------------------
     def _further_build(self, skip: str, printer: str = "") -> Path | None:
         try:
-            return Path(self.obj.Proxy.build_with(self.obj, skip, printer))
+            built = self.obj.Proxy.build_with(self.obj, skip, printer)
         except runner.PipelineError as exc:
             self.status(str(exc), error=True)
             return None
+        self.further_warnings = built.warnings
+        return Path(built.folder)
 
     def simulate(self) -> bool:
         """Build with the sim stage; show ``folded.ply`` as a mesh and the error figures."""
@@ -194,7 +200,7 @@ class SheetTaskPanel:
         mesh_obj.Mesh = Mesh.Mesh(str(folder / "folded.ply"))
         doc.recompute()
         text = sim_summary(metrics)
-        self.form.simResult.setText(text)
+        self.form.simResult.setText("\n".join([text, *self.further_warnings]))
         self.status(text.splitlines()[0])
         return True
 

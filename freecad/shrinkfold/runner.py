@@ -79,13 +79,27 @@ class BuiltBody:
     solids: int
 
 
+@dataclass(frozen=True)
+class Build:
+    """A finished ``shrinkfold build``: its folder, bodies and warnings (the CLI's lines)."""
+
+    folder: Path
+    bodies: list[BuiltBody]
+    warnings: list[str]
+
+
+def warnings_of(stderr: str) -> list[str]:
+    """The ``shrinkfold: warning: ...`` lines of a run's stderr."""
+    return [ln.strip() for ln in stderr.splitlines() if ln.startswith("shrinkfold: warning:")]
+
+
 def build(
     design: str,
     assignments: list[str],
     options: list[str],
     overrides: list[dict[str, Any]] | None = None,
-) -> tuple[Path, list[BuiltBody]]:
-    """``shrinkfold build`` of ``design`` into a fresh temporary folder; its bodies.
+) -> Build:
+    """``shrinkfold build`` of ``design`` into a fresh temporary folder.
 
     ``assignments`` are ``NAME=VALUE`` strings (``--set``), ``options`` further CLI flags,
     ``overrides`` patch codes that replace the design's (the task panel's edits).
@@ -101,9 +115,9 @@ def build(
         args += ["--overrides", str(edits)]
     for item in assignments:
         args += ["--set", item]
-    _run(args + options)
+    proc = _run(args + options)
     bodies = json.loads((out / "bodies.json").read_text())
-    return out, [BuiltBody(**b) for b in bodies]
+    return Build(out, [BuiltBody(**b) for b in bodies], warnings_of(proc.stderr))
 
 
 def shrinkfold_command(*args: str) -> list[str]:

@@ -46,7 +46,7 @@ doc = App.newDocument("sheet")
 obj = sf.make_sheet(doc, design, samples="one_axis")
 props = sorted(obj.PropertiesList)
 doc.recompute()
-first = {"status": obj.Status, "bodies": bodies(obj)}
+first = {"status": obj.Status, "bodies": bodies(obj), "warnings": list(obj.Warnings)}
 obj.samples = "all"              # a design parameter, as the property editor would set it
 obj.per_row = 4
 doc.recompute()
@@ -97,6 +97,11 @@ def test_sheet_feature_builds_rebuilds_and_keeps_last_good_shape(tmp_path: Path)
     assert third["status"].startswith("shrinkfold: error:") and "no such file" in third["status"]
     assert third["status"].count("\n") == 0
     assert third["bodies"] == second["bodies"]
+    # a build's warnings are the CLI's lines, in the Warnings property and counted in the
+    # status: the one-axis samples' bare coupon gets no pattern
+    assert first["status"].endswith("; 1 warning (Warnings)"), first["status"]
+    (line,) = first["warnings"]
+    assert line.startswith("shrinkfold: warning: no_pattern at patch (2, 0): one_axis phi 0.062")
 
 
 def cli_volumes(design: Path, out: Path, *assignments: str) -> dict[str, float]:
