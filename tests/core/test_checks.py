@@ -174,3 +174,19 @@ def _ring_area(ring: object) -> float:
     return 0.5 * float(
         np.dot(r[:, 0], np.roll(r[:, 1], -1)) - np.dot(r[:, 1], np.roll(r[:, 0], -1))
     )
+
+
+def test_check_json_reads_back_as_written(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    from shrinkfold.checks import read_checks, write_checks
+    from shrinkfold.errors import ShrinkfoldError
+
+    checks = [
+        Check("resin_inside", True, "all resin on the film"),
+        Check("no_pattern", False, "bare", (2, 0), "warning"),
+        Check("min_feature", False, "0.4 mm bar", (1, 3)),
+    ]
+    write_checks(checks, tmp_path / "check.json")
+    assert read_checks(tmp_path / "check.json") == checks
+    (tmp_path / "bad.json").write_text('{"checks": [{"name": "x"}]}')
+    with pytest.raises(ShrinkfoldError, match="bad.json: not a check.json"):
+        read_checks(tmp_path / "bad.json")
