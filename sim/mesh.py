@@ -168,7 +168,9 @@ def estimate_size(layout: Layout, element_mm: float, film_layers: int) -> tuple[
 #: Sub-samples per cell edge for the ``area`` coverage rule.
 COVERAGE_SAMPLES: Final = 4
 
-Coverage = Literal["area", "centre"]
+Coverage = Literal["area", "centre", "exact"]
+#: Shares under this are dropped by the ``exact`` rule (slivers of a cell a polygon grazes).
+EXACT_SHARE_FLOOR: Final = 1e-6
 
 
 def covered_share(
@@ -216,6 +218,27 @@ def exact_share(
     return share / (h[0] * h[1])
 
 
+def _exact_shares(
+    polygons: Sequence[Polygon],
+    xs: NDArray[np.float64],
+    ys: NDArray[np.float64],
+    h: tuple[float, float],
+) -> NDArray[np.float64]:
+    """:func:`exact_share` on the rows the polygons reach (a sampled pass finds them), slivers
+    under EXACT_SHARE_FLOOR dropped."""
+    near = covered_share(polygons, xs, ys, h) > 0
+    near[:-1] |= near[1:].copy()
+    near[1:] |= near[:-1].copy()
+    near[:, :-1] |= near[:, 1:].copy()
+    near[:, 1:] |= near[:, :-1].copy()
+    share = np.zeros(near.shape)
+    rows = np.flatnonzero(near.any(axis=1))
+    if len(rows):
+        share[rows] = exact_share(polygons, xs, ys[rows], h)
+    share[share < EXACT_SHARE_FLOOR] = 0.0
+    return share
+
+
 def build_mesh(
     layout: Layout, element_mm: float = 0.5, film_layers: int = 2, coverage: Coverage = "area"
 ) -> HexMesh:
@@ -224,7 +247,9 @@ def build_mesh(
     ``coverage``: ``area`` (default) gives a resin element to every column its resin touches,
     weighted by the covered share (:attr:`HexMesh.fill`), so the fold varies continuously with
     a feature's width and position; ``centre`` is CONTRACT's benchmark rule (an element is
-    covered when its centre lies in a bar, fully).
+    covered when its centre lies in a bar, fully); ``exact`` weights by the exact covered
+    area (:func:`exact_share`), the model whose derivatives sim/sensitivity.py computes (the
+    ``area`` rule's shares, 4 x 4 samples a cell, move in steps as an edge crosses a row).
 
     Raises:
         ShrinkfoldError: an element edge that cannot resolve the narrowest bar.
@@ -241,7 +266,9 @@ def build_mesh(
     share: dict[str, NDArray[np.float64]] = {}
     for side in ("top", "bottom"):
         polygons = [p for r in layout.resin[side] for p in r.polygons]
-        if coverage == "area":
+        if coverage == "exact":
+            share[side] = _exact_shares(polygons, xs, ys, (hx, hy)) * film
+        elif coverage == "area":
             share[side] = covered_share(polygons, xs, ys, (hx, hy)) * film
         else:
             share[side] = (cells_inside(polygons, xs, ys) & film).astype(np.float64)

@@ -18,6 +18,8 @@ Array = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
 SAMPLE_AREA_MM2 = 0.25
+#: How many of the moving surface's vertices the alignment fits (drawn once, seed 0).
+ALIGNMENT_PROBES = 4000
 
 
 @dataclass(frozen=True)
@@ -59,6 +61,12 @@ def closest_points(V: Array, F: IntArray, points: Array) -> tuple[Array, Array]:
     return np.asarray(closest, dtype=np.float64), np.sqrt(np.maximum(squared, 0.0))
 
 
+def alignment_probes(n: int, rng: np.random.Generator) -> IntArray:
+    """Indices of the moving vertices (of ``n``) that :func:`fold_distance` aligns by: its
+    first draw from a generator of seed 0."""
+    return np.asarray(rng.choice(n, size=min(n, ALIGNMENT_PROBES), replace=False), dtype=np.int64)
+
+
 def fold_distance(
     fold_V: Array, fold_F: IntArray, target_V: Array, target_F: IntArray, icp_iterations: int = 20
 ) -> Distance:
@@ -66,7 +74,7 @@ def fold_distance(
     rng = np.random.default_rng(0)
     # start from the centroids (the fold is in the flat frame, the target in its own)
     moving = fold_V + (target_V.mean(axis=0) - fold_V.mean(axis=0))
-    probe = moving[rng.choice(len(moving), size=min(len(moving), 4000), replace=False)]
+    probe = moving[alignment_probes(len(moving), rng)]
     rms = np.inf
     for _ in range(icp_iterations):
         closest, dist = closest_points(target_V, target_F, probe)
@@ -108,3 +116,90 @@ def surface_distance(
         float(pooled.mean()),
         float(np.sqrt(np.mean(pooled**2))),
     )
+
+
+def _rigid_rows(arms: Array, directions: Array) -> Array:
+    """(k, 6): how a small rotation w and translation t, (w, t), move k points of lever arm
+    ``arms`` (k, 3, mm) along ``directions`` (k, 3, unit)."""
+    return np.concatenate([np.cross(arms, directions), directions], axis=1)
+
+
+def _closest_point_stiffness(V: Array, F: IntArray, points: Array) -> tuple[Array, Array]:
+    """(closest points (k, 3), M (k, 3, 3)): M = I - dc/dp, the part of a small move of each
+    point its closest point on the triangle mesh does not follow. On a face's inside the closest
+    point slides with the move (M = n n^T), on an edge along the edge (I - e e^T), at a vertex
+    not at all (I)."""
+    import igl
+
+    _, faces, closest = igl.point_mesh_squared_distance(
+        np.ascontiguousarray(points, dtype=np.float64),
+        np.ascontiguousarray(V, dtype=np.float64),
+        np.ascontiguousarray(F, dtype=np.int64),
+    )
+    closest = np.asarray(closest, dtype=np.float64)
+    tri = V[F[np.asarray(faces, dtype=np.int64)]]  # (k, 3, 3)
+    e1, e2 = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
+    normal = np.cross(e1, e2)
+    twice_area = np.linalg.norm(normal, axis=1)
+    normal /= np.maximum(twice_area, 1e-300)[:, None]
+    # barycentric coordinates of the closest point: (sub-triangle areas) / area
+    corner = tri - closest[:, None, :]
+    bary = (
+        np.stack(
+            [
+                np.einsum(
+                    "ki,ki->k", np.cross(corner[:, (i + 1) % 3], corner[:, (i + 2) % 3]), normal
+                )
+                for i in range(3)
+            ],
+            axis=1,
+        )
+        / np.maximum(twice_area, 1e-300)[:, None]
+    )
+    on = bary > 1e-7  # the corners whose weight is not 0
+    eye = np.broadcast_to(np.eye(3), (len(points), 3, 3))
+    M = np.einsum("ki,kj->kij", normal, normal)
+    at_vertex = on.sum(axis=1) == 1
+    M[at_vertex] = eye[at_vertex]
+    on_edge = np.flatnonzero(on.sum(axis=1) == 2)
+    if len(on_edge):
+        # the edge joins the two corners with weight; e its unit direction
+        pair = np.argsort(~on[on_edge], axis=1, kind="stable")[:, :2]
+        ends = tri[on_edge[:, None], pair]
+        e = ends[:, 1] - ends[:, 0]
+        e /= np.maximum(np.linalg.norm(e, axis=1), 1e-300)[:, None]
+        M[on_edge] = eye[on_edge] - np.einsum("ki,kj->kij", e, e)
+    return closest, M
+
+
+def realignment(aligned: Array, dx: Array, target: tuple[Array, IntArray]) -> Array:
+    """(6, P): the first-order change of the rigid motion (rotation vector w, rad; translation
+    t, mm; about the centroid of ``aligned``) with which :func:`fold_distance` re-aligns the
+    fold after its vertices (n, 3, aligned, mm) move by ``dx`` (P, n, 3) per parameter.
+
+    The alignment is ICP: Kabsch fits of its probe vertices q_k onto their closest points c_k
+    on the target until the fit no longer moves them. At that fixed point
+    sum_k (c_k - q_k) = 0 and sum_k (q_k - qbar) x (c_k - cbar) = 0. Moving the probes by dq
+    moves each c_k by (I - M_k) dq_k (:func:`_closest_point_stiffness`), so the fixed point
+    moves with sum_k M_k dq_k = 0 and sum_k (q_k - qbar) x M_k dq_k + dq_k x r_k = 0,
+    r_k = q_k - c_k, for dq_k = dx_k + w x (q_k - qbar) + t: a 6 x 6 system per parameter.
+    A rigid dx is taken back exactly; a sliding motion the target leaves free (a sphere's
+    spin about its centre) is held by the probes whose closest points sit on the rim."""
+    probes = alignment_probes(len(aligned), np.random.default_rng(0))
+    q = aligned[probes]
+    closest, M = _closest_point_stiffness(target[0], target[1], q)
+    arms = q - aligned.mean(axis=0)
+    r = q - closest
+
+    def conditions(dq: Array) -> Array:
+        """(6, P) the fixed point's two conditions, linear in dq (P, k, 3)."""
+        Mdq = np.einsum("kij,pkj->pki", M, dq)
+        spin = np.cross(arms[None], Mdq) + np.cross(dq, r[None])
+        return np.concatenate([spin.sum(axis=1), Mdq.sum(axis=1)], axis=1).T
+
+    basis = np.eye(6)
+    rigid = np.stack(
+        [np.cross(basis[i, :3], arms) + basis[i, 3:] for i in range(6)]
+    )  # (6, k, 3): the six unit motions
+    A = conditions(rigid)  # (6, 6)
+    return np.asarray(np.linalg.lstsq(A, -conditions(dx[:, probes]), rcond=None)[0])

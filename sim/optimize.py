@@ -43,8 +43,14 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from shrinkfold.sim.mesh import HexMesh, build_mesh
-from shrinkfold.sim.metrics import Distance, closest_points, fold_distance
+from shrinkfold.sim.mesh import Coverage, HexMesh, build_mesh
+from shrinkfold.sim.metrics import (
+    Distance,
+    _rigid_rows,
+    closest_points,
+    fold_distance,
+    realignment,
+)
 from shrinkfold.sim.model import Material, build_model
 from shrinkfold.sim.output import mid_surface
 from shrinkfold.sim.sensitivity import (
@@ -52,7 +58,12 @@ from shrinkfold.sim.sensitivity import (
     fold_sensitivities,
     weight_derivatives,
 )
-from shrinkfold.sim.solver import HESSIAN_AUTO, ShapeMatchingSolver, State
+from shrinkfold.sim.solver import (
+    HESSIAN_AUTO,
+    WARM_REFRESH_EVALUATIONS,
+    ShapeMatchingSolver,
+    State,
+)
 from shrinkfold.sim.stage import (
     align_rigid,
     error_map_png,
@@ -110,6 +121,9 @@ class OptimizeSettings:
             fold it reports and the fold the sensitivities are taken at are converged to
             ``tol`` (polished) first.
         tol: the gradient tolerance of the kept fold (relative, as every solve's).
+        coverage: the meshes' resin coverage rule (sim/mesh.py build_mesh): the builds'
+            sampled ``area`` rule, or ``exact``, whose folds the sensitivities are the
+            derivatives of.
     """
 
     max_iterations: int = 6
@@ -122,6 +136,7 @@ class OptimizeSettings:
     distance_trust: float = 0.02
     trial_tol: float = 1e-4
     tol: float = 1e-6
+    coverage: Coverage = "area"
 
 
 @dataclass(frozen=True)
@@ -311,7 +326,7 @@ def fold_part(
         )
         if c.failed
     ]
-    mesh = build_mesh(layout, settings.element_mm)
+    mesh = build_mesh(layout, settings.element_mm, coverage=settings.coverage)
     solver = ShapeMatchingSolver(build_model(mesh, material))
     reference = solver.gradient_norm(mesh.vertices)
     start = mesh.vertices if warm is None else transfer_positions(warm.mesh, warm.positions, mesh)
@@ -321,6 +336,7 @@ def fold_part(
         tol=tol,
         grad_reference=reference,
         hessian_every=settings.hessian_every,
+        refresh_evaluations=None if warm is None else WARM_REFRESH_EVALUATIONS,
     )
     positions = result.state.positions
     L = codes.patch_size_mm
@@ -716,10 +732,9 @@ def distance_jacobian(
     each patch's requested phi and to the Q parameters whose weight derivatives are ``extra``
     (a clamp's edge: per mm), from the fold's own sensitivities (sim/sensitivity.py: one solve
     with the prefactored Hessian per parameter; a phi not ``live`` gets a zero column and no
-    solve). The alignment is held; closest points slide (a target vertex follows its nearest
-    fold vertex)."""
-    from scipy.spatial import cKDTree
-
+    solve). Closest points slide (a target vertex follows its nearest fold vertex), and the
+    alignment follows the shape: :func:`realignment` adds the rigid motion with which the
+    re-fold's least-squares alignment answers it."""
     assert ev.solver is not None
     used, tris = mid_surface(ev.mesh)
     aligned = ev.distance.aligned
@@ -728,6 +743,17 @@ def distance_jacobian(
     dweights = weight_derivatives(ev.mesh, ev.solver.weights, codes_at, psi, keys, only)
     dweights += list(extra)
     dx = np.einsum("ij,pkj->pki", R, fold_sensitivities(ev.solver, ev.positions, dweights)[:, used])
+    return distance_rates(aligned, tris, dx, target)
+
+
+def distance_rates(
+    aligned: Array, tris: NDArray[np.int64], dx: Array, target: tuple[Array, NDArray[np.int64]]
+) -> tuple[Array, Array]:
+    """(d, J) of :func:`distance_jacobian` for an aligned fold surface (``aligned`` (n, 3) mm,
+    its triangles ``tris``) whose vertices move by ``dx`` (P, n, 3) per unit of P parameters:
+    d (k,) mm, J (k, P) mm per unit, k = n + the target's vertices."""
+    from scipy.spatial import cKDTree
+
     closest, d_fold = closest_points(target[0], target[1], aligned)
     normal = (aligned - closest) / np.maximum(d_fold, 1e-12)[:, None]
     J_fold = np.einsum("ki,pki->kp", normal, dx)
@@ -736,6 +762,12 @@ def distance_jacobian(
     away = aligned[nearest] - target[0]
     away /= np.maximum(np.linalg.norm(away, axis=1), 1e-12)[:, None]
     J_target = np.einsum("ki,pki->kp", away, dx[:, nearest])
+    # the re-fold's alignment answers the change with a small rigid motion (w, t) about the
+    # centroid c; it moves a point a along u by w . ((a - c) x u) + t . u
+    motion = realignment(aligned, dx, target)
+    centre = aligned.mean(axis=0)
+    J_fold += _rigid_rows(aligned - centre, normal) @ motion
+    J_target += _rigid_rows(aligned[nearest] - centre, away) @ motion
     return np.concatenate([d_fold, d_target]), np.concatenate([J_fold, J_target])
 
 

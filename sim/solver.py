@@ -68,6 +68,11 @@ HESSIAN_BALANCE = 2.0
 #: Full: its factor grows faster than n, about one evaluation per 700 elements (measured
 #: 23 s against 0.17 s per step at 92k elements).
 TWO_LEVEL_REFRESH_EVALUATIONS = 7.0
+#: The same, measured (a two-level refresh costs about 20 energy evaluations on the gentle bowl,
+#: 10k elements, as at 50 mm): for a solve warm-started near its fold, where a fresher coarse
+#: Hessian saves few steps. A warm trial of the gentle bowl's loop: 6.1 s against 8.7 s at 7,
+#: 68 steps against 65.
+WARM_REFRESH_EVALUATIONS = 20.0
 FULL_REFRESH_ELEMENTS_PER_EVALUATION = 700.0
 #: AUTO uses the projected Hessian up to this many elements. Its 3n x 3n factor grows faster
 #: than the steps it saves: on the benchmark film it is 1.3x faster at 50 mm (23k elements,
@@ -474,6 +479,7 @@ class ShapeMatchingSolver:
         history: int = 8,
         hessian_every: int = 0,
         newton: Newton = "two-level",
+        refresh_evaluations: float | None = None,
     ) -> SolveResult:
         """Minimise E from ``state``.
 
@@ -499,6 +505,9 @@ class ShapeMatchingSolver:
             newton: ``"two-level"`` (:mod:`shrinkfold.sim.coarse`, any size) or ``"full"``
                 (the projected Hessian of :mod:`shrinkfold.sim.hessian`; under AUTO only up to
                 HESSIAN_MAX_ELEMENTS elements, larger meshes keep L^-1).
+            refresh_evaluations: what AUTO rates a two-level refresh at, in energy
+                evaluations (None: TWO_LEVEL_REFRESH_EVALUATIONS, tuned on cold starts;
+                WARM_REFRESH_EVALUATIONS suits a start near its fold).
         """
         if method == "lbfgs":
             return self._solve_lbfgs(
@@ -511,6 +520,7 @@ class ShapeMatchingSolver:
                 stall_window,
                 hessian_every,
                 newton,
+                refresh_evaluations,
             )
         if method != "anderson":
             raise ValueError(f"unknown method {method!r}")
@@ -613,6 +623,7 @@ class ShapeMatchingSolver:
         stall_window: int,
         hessian_every: int = 0,
         newton: Newton = "two-level",
+        refresh_evaluations: float | None = None,
     ) -> SolveResult:
         """L-BFGS on E(x) = min_R E(x, R), H0 = L^-1 (see the module docstring).
 
@@ -632,8 +643,9 @@ class ShapeMatchingSolver:
         newton_inverse = self.two_level_inverse if newton == "two-level" else self.hessian_inverse
         inverse: Callable[[Array], Array] = self.factor
         since_hessian = 0
+        two_level_cost = refresh_evaluations or TWO_LEVEL_REFRESH_EVALUATIONS
         refresh_cost = (
-            TWO_LEVEL_REFRESH_EVALUATIONS
+            two_level_cost
             if newton == "two-level"
             else max(
                 TWO_LEVEL_REFRESH_EVALUATIONS,

@@ -137,3 +137,32 @@ def test_automatic_refresh_does_not_depend_on_the_machines_speed() -> None:
     assert slow.timings["local"] > fast.timings["local"] + 0.005 * slow.iterations
     assert fast.iterations == slow.iterations
     assert np.array_equal(fast.state.positions, slow.state.positions)
+
+
+def test_a_dearer_refresh_is_made_less_often() -> None:
+    # AUTO refreshes once the evaluations since the last refresh reach twice its rating: rated
+    # at 20 evaluations (a warm start's figure), a solve refreshes less often than at 7, and
+    # reaches the same fold
+    mesh = build_mesh(layout_from_codes(coupon(1.0, size=8.0)), 0.5)
+    solver = ShapeMatchingSolver(build_model(mesh, MATERIAL))
+    inverse = solver.two_level_inverse
+    counts: list[int] = []
+
+    def counted(positions: np.ndarray):  # type: ignore[no-untyped-def]
+        counts[-1] += 1
+        return inverse(positions)
+
+    solver.two_level_inverse = counted  # type: ignore[method-assign]
+    results = []
+    for rating in (None, 20.0):
+        counts.append(0)
+        results.append(
+            solver.solve(
+                State(mesh.vertices), max_iterations=3000, tol=1e-7, hessian_every=-1,
+                refresh_evaluations=rating,
+            )
+        )  # fmt: skip
+    assert all(r.converged for r in results)
+    assert results[0].iterations > 30  # long enough for several refreshes
+    assert 1 <= counts[1] < counts[0]
+    assert np.abs(results[0].state.positions - results[1].state.positions).max() < 1e-4

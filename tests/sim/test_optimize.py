@@ -311,3 +311,96 @@ def test_next_trust_follows_the_gain(trust: float, gain: float, expected: float)
     from shrinkfold.sim.optimize import next_trust
 
     assert next_trust(trust, gain, 0.0025, 0.02) == pytest.approx(expected)
+
+
+def _cap(n: int, half_mm: float, radius_mm: float) -> tuple[np.ndarray, np.ndarray]:
+    """A spherical cap over a square grid: vertices (n*n, 3) mm, triangles (2(n-1)^2, 3)."""
+    u = np.linspace(-half_mm, half_mm, n)
+    x, y = (a.reshape(-1) for a in np.meshgrid(u, u, indexing="ij"))
+    z = np.sqrt(radius_mm**2 - x**2 - y**2) - radius_mm
+    i, j = (a.reshape(-1) for a in np.meshgrid(np.arange(n - 1), np.arange(n - 1), indexing="ij"))
+    v = i * n + j
+    faces = np.concatenate([np.stack([v, v + n, v + 1], 1), np.stack([v + 1, v + n, v + n + 1], 1)])
+    return np.stack([x, y, z], axis=1), faces.astype(np.int64)
+
+
+def test_distance_rates_follow_the_realignment() -> None:
+    # the rates of the distances predict what fold_distance measures after the fold's
+    # vertices move: a rigid motion changes nothing (the alignment takes it back), and a bump
+    # on one side is predicted far better than with the alignment held
+    from shrinkfold.sim.metrics import fold_distance
+    from shrinkfold.sim.optimize import distance_rates
+
+    target = _cap(41, 10.0, 25.0)
+    fold_V, fold_F = _cap(57, 10.0, 30.0)  # shallower, and sampled otherwise
+    base = fold_distance(fold_V, fold_F, *target)
+    a = base.aligned
+    centre = a.mean(axis=0)
+    spin, shift = np.array([0.02, -0.03, 0.01]), np.array([0.05, 0.0, -0.04])
+    rigid = np.cross(spin, a - centre + np.array([1.0, 2.0, 0.0])) + shift
+    up = np.array([0.0, 0.0, 1.0])
+    bump = np.exp(-((a[:, 0] - 6.0) ** 2 + (a[:, 1] - 2.0) ** 2) / 6.0)[:, None] * up
+    d, J = distance_rates(a, fold_F, np.stack([rigid, bump]), target)
+    n = len(a)
+    assert np.abs(J[:, 0]).max() < 1e-9
+    eps = 0.05
+    moved = fold_distance(a + eps * bump, fold_F, *target)
+    measured = moved.vertex_distance
+    # (the distances are unsigned: a vertex the move takes through the target reads |d|)
+    predicted = np.abs(d[:n] + eps * J[:n, 1])
+    # the same rate with the alignment held: the distances' gradients alone
+    from shrinkfold.sim.metrics import closest_points
+
+    closest, dist = closest_points(*target, a)
+    held = np.abs(d[:n] + eps * np.einsum("ki,ki->k", (a - closest) / dist[:, None], bump))
+    err, err_held = np.abs(predicted - measured).max(), np.abs(held - measured).max()
+    assert err_held > 0.003  # the bump tilts and lifts the fold's alignment
+    assert err < 0.02 * err_held
+
+
+def test_distance_rates_of_a_part_are_the_derivatives_of_its_folds() -> None:
+    # the whole chain (weight rates, the Hessian solve, the realignment, the closest points)
+    # on the bowl, whose patches all carry clamps: a clamp edge's column of the distance
+    # Jacobian against the central difference of two re-folds. With the builds' sampled
+    # coverage the re-folds move in steps (a clamp edge crossing a sample row), so the folds
+    # here weight the resin by its exact area, the model the derivatives are taken of.
+    from shrinkfold.sim.optimize import _clamp_of, distance_jacobian, fold_part
+    from shrinkfold.sim.output import mid_surface
+    from shrinkfold.sim.sensitivity import clamp_weight_derivatives
+    from shrinkfold.sim.stage import material_from_calibration
+
+    _, codes = load_source(ROOT / "designs" / "bowl.py", BuildOptions())
+    mapping = current()
+    calibration, _ = resolve_calibration(codes, None)
+    codes = resolve_patterns(codes, calibration, "bowl")
+    target = (mapping.surface.vertices, mapping.surface.faces)
+    settings = OptimizeSettings(coverage="exact")
+    material = material_from_calibration(calibration, codes)
+    keys = [p.key for p in tunable(codes)]
+    psi = np.array([p.phi for p in tunable(codes)])
+    clamped = [k for k in keys if _clamp_of(codes, k)]
+    edges = np.array([float(_clamp_of(codes, k) or 0.0) for k in clamped])
+
+    def at(edge: np.ndarray) -> Codes:
+        return codes_for(codes, calibration, dict(zip(keys, psi.tolist(), strict=True)), None,
+                         dict(zip(clamped, edge.tolist(), strict=True)))  # fmt: skip
+
+    base = fold_part(at(edges), calibration, material, target, settings, None, 1e-7)
+    assert base.solver is not None
+    extra = clamp_weight_derivatives(base.mesh, base.solver.weights, at, edges, clamped)
+    d, J = distance_jacobian(base, lambda _: at(edges), psi, keys, target, extra,
+                             np.zeros(len(keys), dtype=bool))  # fmt: skip
+    n = len(mid_surface(base.mesh)[0])
+    j = clamped.index((0, 1))  # an edge patch's clamp, 6.2 mm
+    step = 0.02
+    folds = []
+    for sign in (1.0, -1.0):
+        moved = edges.copy()
+        moved[j] += sign * step
+        folds.append(fold_part(at(moved), calibration, material, target, settings, base, 1e-7))
+    measured = (folds[0].distance.vertex_distance - folds[1].distance.vertex_distance) / (2 * step)
+    rate = J[:n, len(keys) + j]
+    far = d[:n] > 0.2  # (an unsigned distance has no derivative where it is 0)
+    assert np.abs(rate[far]).max() > 0.1  # the clamp moves the fold
+    assert np.corrcoef(measured[far], rate[far])[0, 1] > 0.999
+    assert np.abs(measured - rate)[far].max() < 0.05 * np.abs(measured[far]).max()
