@@ -61,6 +61,8 @@ class SurfaceMap:
         metric: the metric-control plan (:mod:`.metric`) the layout used; None when off, without
             a clamp table, or when no patch was clamped.
         clamps: the two-sided clamp edge (mm) of each patch that has one.
+        unclamped: with metric control turned off (``--no-clamps``) on a target it would have
+            clamped, a dome: the plan it would have followed (what the patches need).
     """
 
     name: str
@@ -75,6 +77,7 @@ class SurfaceMap:
     seconds: float = 0.0
     metric: MetricPlan | None = None
     clamps: dict[tuple[int, int], float] = field(default_factory=dict)
+    unclamped: MetricPlan | None = None
 
     @property
     def gain(self) -> float:
@@ -195,6 +198,14 @@ def map_surface(
         if clamps:
             plan = replace(plan, patch_need=max(scales.values()) / min(scales.values()))
             break
+    unclamped = None
+    if not metric and calibration.clamp is not None:
+        # metric control turned off: what a dome's patches would have needed of it
+        curve = calibration.clamp.for_patch_size(patch_size_mm)
+        off = plan_metric(V, F, flat.uv, curve)
+        scales = patch_scales(off, codes.patches, patch_size_mm, cut_uv[F].mean(axis=1))
+        if scales and patch_clamps(off, codes.patches, patch_size_mm, scales, curve):
+            unclamped = replace(off, patch_need=max(scales.values()) / min(scales.values()))
     result = SurfaceMap(
         name=name,
         codes=codes,
@@ -208,6 +219,7 @@ def map_surface(
         seconds=time.monotonic() - started,
         metric=plan if clamps else None,
         clamps=clamps,
+        unclamped=unclamped,
     )
     if record:
         state.record(result)

@@ -100,6 +100,28 @@ def test_bowl_warns_that_its_metric_is_out_of_reach(
     assert quiet.returncode == 0 and "warning" not in quiet.stderr
 
 
+def test_a_dome_without_clamps_warns_what_it_needs(cli: Callable[..., Run], tmp_path: Path) -> None:
+    # --no-clamps on the bowl: no clamp is printed, and the build says what the patches needed;
+    # a developable target (the cylinder) gets no such warning
+    out = tmp_path / "b"
+    run = cli("build", DESIGNS / "bowl.py", "-o", out, "--no-clamps", "--skip", "sim,masks,report")
+    assert run.returncode == 0, run.stderr
+    codes = json.loads((out / "codes.json").read_text())
+    assert not any((p.get("pattern") or {}).get("params", {}).get("clamp_mm")
+                   for p in codes["patches"])  # fmt: skip
+    [check] = [c for c in _checks(out)["checks"] if c["name"] == "metric_range"]
+    assert not check["ok"] and check["severity"] == "warning"
+    assert check["detail"].startswith("metric control is off (--no-clamps)")
+    assert "4.1 % apart" in check["detail"]  # as with the clamps on
+    assert "shrinkfold: warning: metric_range: metric control is off" in run.stderr
+    cyl = tmp_path / "c"
+    run = cli(
+        "build", DESIGNS / "cylinder.py", "-o", cyl, "--no-clamps", "--skip", "sim,masks,report"
+    )
+    assert run.returncode == 0, run.stderr
+    assert not [c for c in _checks(cyl)["checks"] if c["name"] == "metric_range"]
+
+
 def _cap_face(a: float = 13.5, h: float = 5.0) -> Any:
     """A spherical cap face (cup opening toward +z) over a disk of radius ``a``, ``h`` deep."""
     from build123d import Align, Cylinder, GeomType, Pos, Sphere
