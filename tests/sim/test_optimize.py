@@ -30,6 +30,16 @@ SMALL_BOWL = ("diameter_mm=18", "depth_mm=2.2", "spacing_mm=1.0")
 
 
 @pytest.fixture(scope="module")
+def full_bowl() -> tuple[Codes, object, tuple[np.ndarray, np.ndarray]]:
+    """The paper's bowl as a build maps it (3 x 3 patches, every one clamped)."""
+    _, codes = load_source(ROOT / "designs" / "bowl.py", BuildOptions())
+    mapping = current()
+    calibration, _ = resolve_calibration(codes, None)
+    codes = resolve_patterns(codes, calibration, "bowl")
+    return codes, calibration, (mapping.surface.vertices, mapping.surface.faces)
+
+
+@pytest.fixture(scope="module")
 def small_bowl() -> tuple[Codes, object, tuple[np.ndarray, np.ndarray]]:
     _, codes = load_source(ROOT / "designs" / "bowl.py", BuildOptions(assignments=SMALL_BOWL))
     mapping = current()
@@ -209,10 +219,8 @@ def test_the_preferred_family_keeps_its_patches_within_its_reach() -> None:
     assert _family_bounds(cal, [inside], None, lo[:1], hi[:1]) == (lo[:1], hi[:1])
 
 
-def test_requested_clamp_edges_move_the_clamps() -> None:
-    _, codes = load_source(ROOT / "designs" / "bowl.py", BuildOptions())
-    calibration, _ = resolve_calibration(codes, None)
-    codes = resolve_patterns(codes, calibration, "bowl")
+def test_requested_clamp_edges_move_the_clamps(full_bowl) -> None:  # type: ignore[no-untyped-def]
+    codes, calibration, _ = full_bowl
     edges = {p.key: p.pattern.clamp_mm for p in codes.patches if p.pattern and p.pattern.clamp_mm}
     psi = {p.key: p.phi for p in tunable(codes)}
     smaller = {k: max(0.5, e - 1.5) for k, e in edges.items()}  # type: ignore[operator]
@@ -225,14 +233,10 @@ def test_requested_clamp_edges_move_the_clamps() -> None:
         assert abs(a.pattern.clamp_mm - smaller[a.key]) <= 3.0
 
 
-def test_the_distance_phase_moves_the_clamps() -> None:
+def test_the_distance_phase_moves_the_clamps(full_bowl) -> None:  # type: ignore[no-untyped-def]
     # the full bowl (every patch clamped), no phi phase: one distance step over the clamps'
     # edges must lower the max distance, and move some clamp
-    _, codes = load_source(ROOT / "designs" / "bowl.py", BuildOptions())
-    mapping = current()
-    calibration, _ = resolve_calibration(codes, None)
-    codes = resolve_patterns(codes, calibration, "bowl")
-    target = (mapping.surface.vertices, mapping.surface.faces)
+    codes, calibration, target = full_bowl
     settings = OptimizeSettings(max_iterations=0, distance_steps=1, tolerance_mm=0.0)
     result = optimize(codes, calibration, target, settings, lambda _: None)
     assert result.best.distance.max_mm < result.open_loop.distance.max_mm
@@ -358,7 +362,7 @@ def test_distance_rates_follow_the_realignment() -> None:
     assert err < 0.02 * err_held
 
 
-def test_distance_rates_of_a_part_are_the_derivatives_of_its_folds() -> None:
+def test_distance_rates_of_a_part_are_the_derivatives_of_its_folds(full_bowl) -> None:  # type: ignore[no-untyped-def]
     # the whole chain (weight rates, the Hessian solve, the realignment, the closest points)
     # on the bowl, whose patches all carry clamps: a clamp edge's column of the distance
     # Jacobian against the central difference of two re-folds. With the builds' sampled
@@ -369,11 +373,7 @@ def test_distance_rates_of_a_part_are_the_derivatives_of_its_folds() -> None:
     from shrinkfold.sim.sensitivity import clamp_weight_derivatives
     from shrinkfold.sim.stage import material_from_calibration
 
-    _, codes = load_source(ROOT / "designs" / "bowl.py", BuildOptions())
-    mapping = current()
-    calibration, _ = resolve_calibration(codes, None)
-    codes = resolve_patterns(codes, calibration, "bowl")
-    target = (mapping.surface.vertices, mapping.surface.faces)
+    codes, calibration, target = full_bowl
     settings = OptimizeSettings(coverage="exact")
     material = material_from_calibration(calibration, codes)
     keys = [p.key for p in tunable(codes)]
