@@ -296,16 +296,22 @@ def read_checks(path: Path) -> list[Check]:
     """
     try:
         raw = json.loads(path.read_text())
-        return [
-            Check(
-                name=str(c["name"]),
-                ok=bool(c["ok"]),
-                detail=str(c["detail"]),
-                patch=(int(c["patch"][0]), int(c["patch"][1])) if "patch" in c else None,
-                severity=cast(Severity, c.get("severity", "error")),
+        checks = []
+        for c in raw["checks"]:
+            severity = c.get("severity", "error")
+            if severity not in ("error", "warning") or not isinstance(c["ok"], bool):
+                raise ValueError(f"check {c.get('name')!r}: ok must be true/false, severity "
+                                 "error or warning")  # fmt: skip
+            checks.append(
+                Check(
+                    name=str(c["name"]),
+                    ok=c["ok"],
+                    detail=str(c["detail"]),
+                    patch=(int(c["patch"][0]), int(c["patch"][1])) if "patch" in c else None,
+                    severity=cast(Severity, severity),
+                )
             )
-            for c in raw["checks"]
-        ]
+        return checks
     except (OSError, ValueError, KeyError, TypeError, IndexError) as exc:
         raise ShrinkfoldError(f"{path}: not a check.json of shrinkfold ({exc})") from exc
 

@@ -181,13 +181,6 @@ def _cmd_build(args: argparse.Namespace) -> int:
         clamps=args.clamps,
     )
     result = build(args.source, options, _progress(args.quiet))
-    failed = [c for c in result.checks if c.failed]
-    if failed and not args.quiet:
-        print(
-            f"shrinkfold: warning: {len(failed)} checks failed (written because of "
-            f"--allow-failed-checks): {failed[0].message()}",
-            file=sys.stderr,
-        )
     if not args.quiet:
         for line in warning_lines(result.checks):
             print(line, file=sys.stderr)
@@ -196,12 +189,19 @@ def _cmd_build(args: argparse.Namespace) -> int:
 
 
 def warning_lines(checks: Sequence[Check]) -> list[str]:
-    """One stderr line per kind of warning in ``checks`` (the first one's detail, and how many
-    more patches have it): check.json has them all."""
+    """The stderr lines of a finished build's ``checks``: failed checks (a build written with
+    --allow-failed-checks), then one line per kind of warning (the first one's detail, and how
+    many more patches have it): check.json has them all."""
     from shrinkfold.errors import where_patch
 
-    warnings = [c for c in checks if not c.ok and c.severity == "warning"]
+    failed = [c for c in checks if c.failed]
     lines = []
+    if failed:
+        lines.append(
+            f"shrinkfold: warning: {len(failed)} checks failed (written because of "
+            f"--allow-failed-checks): {failed[0].message()}"
+        )
+    warnings = [c for c in checks if not c.ok and c.severity == "warning"]
     for name in dict.fromkeys(c.name for c in warnings):
         same = [c for c in warnings if c.name == name]
         first = same[0]

@@ -226,13 +226,13 @@ def _exact_shares(
 ) -> NDArray[np.float64]:
     """:func:`exact_share` on the rows the polygons reach (a sampled pass finds them), slivers
     under EXACT_SHARE_FLOOR dropped."""
-    near = covered_share(polygons, xs, ys, h) > 0
-    near[:-1] |= near[1:].copy()
-    near[1:] |= near[:-1].copy()
-    near[:, :-1] |= near[:, 1:].copy()
-    near[:, 1:] |= near[:, :-1].copy()
-    share = np.zeros(near.shape)
-    rows = np.flatnonzero(near.any(axis=1))
+    touched: NDArray[np.bool_] = np.asarray((covered_share(polygons, xs, ys, h) > 0).any(axis=1))
+    # a row the polygons graze between sample rows lies next to one they cover
+    near = touched.copy()
+    near[:-1] |= touched[1:]
+    near[1:] |= touched[:-1]
+    share = np.zeros((len(ys), len(xs)))
+    rows = np.flatnonzero(near)
     if len(rows):
         share[rows] = exact_share(polygons, xs, ys[rows], h)
     share[share < EXACT_SHARE_FLOOR] = 0.0

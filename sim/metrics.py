@@ -18,6 +18,11 @@ Array = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
 SAMPLE_AREA_MM2 = 0.25
+#: Motions of the fold that the alignment's probes hold by less than this share of the best
+#: held one are left out of :func:`realignment` (held). In the probes' own length, a cap's
+#: slides are held at 0.005-0.008 of its tilt; a fold inside a larger paraboloid leaves one
+#: at 6e-5, where the least squares gave 23 mm and 2.4 rad per unit.
+REALIGNMENT_RCOND = 1e-3
 #: How many of the moving surface's vertices the alignment fits (drawn once, seed 0).
 ALIGNMENT_PROBES = 4000
 
@@ -161,6 +166,15 @@ def _closest_point_stiffness(V: Array, F: IntArray, points: Array) -> tuple[Arra
     M = np.einsum("ki,kj->kij", normal, normal)
     at_vertex = on.sum(axis=1) == 1
     M[at_vertex] = eye[at_vertex]
+    # a triangle of no area is a segment (its longest edge): the closest point slides along it
+    edges = tri[:, [1, 2, 0]] - tri  # (k, 3, 3)
+    lengths = np.linalg.norm(edges, axis=2)
+    flat = twice_area <= 1e-12 * np.maximum(lengths.max(axis=1), 1e-300) ** 2
+    if flat.any():
+        seg = edges[flat, lengths[flat].argmax(axis=1)]
+        seg /= np.maximum(np.linalg.norm(seg, axis=1), 1e-300)[:, None]
+        M[flat] = eye[flat] - np.einsum("ki,kj->kij", seg, seg)
+        on[flat] = False
     on_edge = np.flatnonzero(on.sum(axis=1) == 2)
     if len(on_edge):
         # the edge joins the two corners with weight; e its unit direction
@@ -201,5 +215,13 @@ def realignment(aligned: Array, dx: Array, target: tuple[Array, IntArray]) -> Ar
     rigid = np.stack(
         [np.cross(basis[i, :3], arms) + basis[i, 3:] for i in range(6)]
     )  # (6, k, 3): the six unit motions
-    A = conditions(rigid)  # (6, 6)
-    return np.asarray(np.linalg.lstsq(A, -conditions(dx[:, probes]), rcond=None)[0])
+    # in the probes' own length (rotations as the motion at the rms arm, the spin condition
+    # over it), a motion the probes hold by under REALIGNMENT_RCOND of the best held one is one
+    # the target leaves nearly free: ICP, stopped after a few iterations, has not found it
+    # either, so it is held rather than guessed
+    length = float(np.sqrt(np.mean(np.sum(arms**2, axis=1))))
+    units = np.array([length] * 3 + [1.0] * 3)
+    A = conditions(rigid) / units[:, None] / units[None, :]  # (6, 6), rows and columns in mm
+    b = conditions(dx[:, probes]) / units[:, None]
+    scaled = np.linalg.lstsq(A, -b, rcond=REALIGNMENT_RCOND)[0]
+    return np.asarray(scaled / units[:, None], dtype=np.float64)

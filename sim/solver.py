@@ -643,7 +643,9 @@ class ShapeMatchingSolver:
         newton_inverse = self.two_level_inverse if newton == "two-level" else self.hessian_inverse
         inverse: Callable[[Array], Array] = self.factor
         since_hessian = 0
-        two_level_cost = refresh_evaluations or TWO_LEVEL_REFRESH_EVALUATIONS
+        two_level_cost = (
+            TWO_LEVEL_REFRESH_EVALUATIONS if refresh_evaluations is None else refresh_evaluations
+        )
         refresh_cost = (
             two_level_cost
             if newton == "two-level"

@@ -183,6 +183,12 @@ def test_allow_failed_checks_writes_and_reports(cli, tmp_path: Path) -> None:  #
     assert [c["patch"] for c in check["checks"] if c["name"] == "min_feature" and not c["ok"]] == [
         [0, 0]
     ]
+    # the console says so, in the first of its warning lines (the workbench shows the same)
+    first = next(ln for ln in run.stderr.splitlines() if ln.startswith("shrinkfold: warning:"))
+    assert (
+        first.startswith("shrinkfold: warning: ") and "checks failed (written because of" in first
+    )
+    assert "check min_feature failed at patch (0, 0)" in first
 
 
 def test_patch_size_option_must_be_positive(cli) -> None:  # type: ignore[no-untyped-def]

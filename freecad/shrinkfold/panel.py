@@ -71,7 +71,8 @@ class SheetTaskPanel:
         self.masks_folder: Path | None = None
         self.masks_printer = ""
         self.print_proc: Any = None
-        #: the warnings of the last Simulate / Export / Print build
+        #: the warnings of the last further build (Simulate shows them; every further
+        #: build's also go to the report view)
         self.further_warnings: list[str] = []
         f = self.form
         f.rowSpin.valueChanged.connect(self.show_patch)

@@ -37,6 +37,10 @@ def test_covered_share_integrates_to_the_resin_area(width: float, h: float) -> N
     assert np.all((mesh.fills[resin] > 0) & (mesh.fills[resin] <= 1))
     centre = build_mesh(layout, h, coverage="centre")
     assert np.all(centre.fills == 1.0)
+    # the exact rule: the covered area itself, whatever the bar's phase to the cells
+    exact_mesh = build_mesh(layout, h, coverage="exact")
+    resin = exact_mesh.kind == RESIN_BOTTOM
+    assert float(exact_mesh.fills[resin].sum()) * h * h == pytest.approx(exact, rel=1e-6)
 
 
 @settings(max_examples=25)

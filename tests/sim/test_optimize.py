@@ -404,3 +404,59 @@ def test_distance_rates_of_a_part_are_the_derivatives_of_its_folds(full_bowl) ->
     assert np.abs(rate[far]).max() > 0.1  # the clamp moves the fold
     assert np.corrcoef(measured[far], rate[far])[0, 1] > 0.999
     assert np.abs(measured - rate)[far].max() < 0.05 * np.abs(measured[far]).max()
+
+
+def _surface(n: int, half: tuple[float, float], height) -> tuple[np.ndarray, np.ndarray]:  # type: ignore[no-untyped-def]
+    """z = height(x, y) over a grid of n x n vertices on [-hx, hx] x [-hy, hy] (mm)."""
+    x, y = (
+        a.reshape(-1) for a in np.meshgrid(*(np.linspace(-h, h, n) for h in half), indexing="ij")
+    )
+    i, j = (a.reshape(-1) for a in np.meshgrid(np.arange(n - 1), np.arange(n - 1), indexing="ij"))
+    v = i * n + j
+    faces = np.concatenate([np.stack([v, v + n, v + 1], 1), np.stack([v + 1, v + n, v + n + 1], 1)])
+    return np.stack([x, y, height(x, y)], axis=1), faces.astype(np.int64)
+
+
+def _converged_icp(V: np.ndarray, target: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+    """fold_distance's ICP (its probes, Kabsch onto the closest points) run to its fixed point."""
+    from shrinkfold.sim.metrics import alignment_probes, closest_points
+    from shrinkfold.sim.stage import align_rigid
+
+    probes = alignment_probes(len(V), np.random.default_rng(0))
+    for _ in range(20_000):
+        closest, _ = closest_points(*target, V[probes])
+        R, t = align_rigid(V[probes], closest)
+        V = V @ R.T + t
+        if np.abs(R - np.eye(3)).max() < 1e-14 and np.abs(t).max() < 1e-12:
+            return V
+    raise AssertionError("ICP did not settle")
+
+
+def _rigid_fit(before: np.ndarray, after: np.ndarray, centre: np.ndarray) -> np.ndarray:
+    """(w, t) of the small rigid motion after - before ~ w x (before - centre) + t."""
+    arms = before - centre
+    columns = [np.cross(e, arms).reshape(-1) for e in np.eye(3)]
+    columns += [np.tile(e, len(arms)) for e in np.eye(3)]
+    solution = np.linalg.lstsq(np.stack(columns, 1), (after - before).reshape(-1), rcond=None)
+    return np.asarray(solution[0])
+
+
+def test_realignment_is_the_response_of_the_converged_alignment() -> None:
+    # a fold overhanging an asymmetric target (its probes' closest points on faces, on the
+    # rim's edges and at its corners; the residuals q - c far from 0): the predicted motion
+    # against the central difference of ICP run to its fixed point
+    from shrinkfold.sim.metrics import realignment
+
+    target = _surface(41, (8.0, 7.0), lambda x, y: 0.02 * x**2 + 0.05 * y**2 + 0.003 * x**3)
+    fold = _surface(50, (10.0, 10.0), lambda x, y: 0.025 * x**2 + 0.045 * y**2)[0]
+    a = _converged_icp(fold + (target[0].mean(0) - fold.mean(0)), target)
+    twist = np.stack([0.01 * a[:, 0] * a[:, 1], np.zeros(len(a)), 0.01 * a[:, 0] ** 2], 1)
+    predicted = realignment(a, twist[None], target)[:, 0]
+    eps = 1e-5
+    ends = [_converged_icp(a + s * eps * twist, target) for s in (1.0, -1.0)]
+    fits = [
+        _rigid_fit(a + s * eps * twist, e, a.mean(0)) for s, e in zip((1, -1), ends, strict=True)
+    ]
+    measured = (fits[0] - fits[1]) / (2 * eps)
+    assert np.abs(measured).max() > 0.05
+    assert np.abs(predicted - measured).max() < 0.01 * np.abs(measured).max()
