@@ -298,6 +298,8 @@ def read_checks(path: Path) -> list[Check]:
         raw = json.loads(path.read_text())
         checks = []
         for c in raw["checks"]:
+            if not isinstance(c, dict):
+                raise ValueError(f"a check must be an object, not {c!r}")
             severity = c.get("severity", "error")
             if severity not in ("error", "warning") or not isinstance(c["ok"], bool):
                 raise ValueError(f"check {c.get('name')!r}: ok must be true/false, severity "

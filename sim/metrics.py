@@ -171,9 +171,15 @@ def _closest_point_stiffness(V: Array, F: IntArray, points: Array) -> tuple[Arra
     lengths = np.linalg.norm(edges, axis=2)
     flat = twice_area <= 1e-12 * np.maximum(lengths.max(axis=1), 1e-300) ** 2
     if flat.any():
-        seg = edges[flat, lengths[flat].argmax(axis=1)]
-        seg /= np.maximum(np.linalg.norm(seg, axis=1), 1e-300)[:, None]
-        M[flat] = eye[flat] - np.einsum("ki,kj->kij", seg, seg)
+        longest = lengths[flat].argmax(axis=1)
+        start = tri[flat, longest]
+        seg = edges[flat, longest]
+        span = np.maximum(np.einsum("ki,ki->k", seg, seg), 1e-300)
+        along = np.einsum("ki,ki->k", closest[flat] - start, seg) / span
+        seg /= np.sqrt(span)[:, None]
+        inner = (along > 1e-7) & (along < 1 - 1e-7)  # else at an end of it: held
+        slide = eye[flat] - np.einsum("ki,kj->kij", seg, seg)
+        M[flat] = np.where(inner[:, None, None], slide, eye[flat])
         on[flat] = False
     on_edge = np.flatnonzero(on.sum(axis=1) == 2)
     if len(on_edge):
@@ -197,8 +203,10 @@ def realignment(aligned: Array, dx: Array, target: tuple[Array, IntArray]) -> Ar
     moves each c_k by (I - M_k) dq_k (:func:`_closest_point_stiffness`), so the fixed point
     moves with sum_k M_k dq_k = 0 and sum_k (q_k - qbar) x M_k dq_k + dq_k x r_k = 0,
     r_k = q_k - c_k, for dq_k = dx_k + w x (q_k - qbar) + t: a 6 x 6 system per parameter.
-    A rigid dx is taken back exactly; a sliding motion the target leaves free (a sphere's
-    spin about its centre) is held by the probes whose closest points sit on the rim."""
+    A rigid dx is taken back exactly, but for a motion the probes hold by under
+    REALIGNMENT_RCOND of the best held one, which is held instead. A sliding motion the
+    target's faces leave free (a sphere's spin about its centre) is held by the probes whose
+    closest points sit on its rim."""
     probes = alignment_probes(len(aligned), np.random.default_rng(0))
     q = aligned[probes]
     closest, M = _closest_point_stiffness(target[0], target[1], q)

@@ -204,7 +204,8 @@ def map_surface(
         curve = calibration.clamp.for_patch_size(patch_size_mm)
         off = plan_metric(V, F, flat.uv, curve)
         scales = patch_scales(off, codes.patches, patch_size_mm, cut_uv[F].mean(axis=1))
-        if scales and patch_clamps(off, codes.patches, patch_size_mm, scales, curve):
+        clamped = scales and patch_clamps(off, codes.patches, patch_size_mm, scales, curve)
+        if off.gain > 1 and clamped:
             unclamped = replace(off, patch_need=max(scales.values()) / min(scales.values()))
     result = SurfaceMap(
         name=name,

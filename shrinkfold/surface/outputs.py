@@ -122,16 +122,18 @@ def surface_checks(m: SurfaceMap | None = None) -> list[Check]:
         out.append(Check("surface_repairs", True, "; ".join(m.surface.notes)))
     if m.metric is not None:
         out.append(metric_range_check(m.metric))
-    if m.unclamped is not None:
-        need = m.unclamped.patch_need or m.unclamped.need
+    need = 1.0 if m.unclamped is None else m.unclamped.patch_need or m.unclamped.need
+    if need - 1 > METRIC_SHORTFALL_WARNING:
+        # the bare film reaches none of the range: all of it is short, as metric_range_check
+        # counts a shortfall
         out.append(
             Check(
                 "metric_range",
                 False,
                 f"metric control is off (--no-clamps) on a doubly curved target: its patches "
                 f"need in-plane shrink ratios {100 * (need - 1):.1f} % apart, which the bare "
-                f"film does not give, so the fold will be flatter than the target or roll up like "
-                f"a taco (docs/patterns.md, metric control)",
+                f"film does not give, so the fold will be flatter than the target "
+                f"(docs/patterns.md, metric control)",
                 severity="warning",
             )
         )

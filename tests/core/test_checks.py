@@ -187,6 +187,13 @@ def test_check_json_reads_back_as_written(tmp_path) -> None:  # type: ignore[no-
     ]
     write_checks(checks, tmp_path / "check.json")
     assert read_checks(tmp_path / "check.json") == checks
-    (tmp_path / "bad.json").write_text('{"checks": [{"name": "x"}]}')
-    with pytest.raises(ShrinkfoldError, match=r"bad\.json: not a check\.json"):
-        read_checks(tmp_path / "bad.json")
+    for bad in (
+        '{"checks": [{"name": "x"}]}',
+        '{"checks": ["x"]}',
+        '{"checks": [{"name": "x", "ok": 1, "detail": ""}]}',
+        '{"checks": [{"name": "x", "ok": false, "detail": "", "severity": "info"}]}',
+        "[]",
+    ):
+        (tmp_path / "bad.json").write_text(bad)
+        with pytest.raises(ShrinkfoldError, match=r"bad\.json: not a check\.json"):
+            read_checks(tmp_path / "bad.json")

@@ -21,6 +21,7 @@ F = np.array([[0, 1, 2], [0, 2, 3], [4, 5, 6]], dtype=np.int64)
         ((0.5, -0.4, 0.3), np.diag([0.0, 1.0, 1.0])),  # beyond the edge y = 0: along it
         ((-0.3, -0.2, 0.4), np.eye(3)),  # beyond a corner: held
         ((4.2, 0.3, 0.2), np.diag([0.0, 1.0, 1.0])),  # the sliver: along its segment
+        ((5.3, 0.2, 0.1), np.eye(3)),  # beyond the sliver's end: held
     ],
 )
 def test_closest_points_slide_on_faces_and_edges(

@@ -60,10 +60,8 @@ def test_requested_phi_changes_the_pattern(small_bowl) -> None:  # type: ignore[
             assert a.phi == b.phi  # the designed phi stays what the surface asks
 
 
-def test_requested_phi_keeps_the_clamps() -> None:
-    _, codes = load_source(ROOT / "designs" / "bowl.py", BuildOptions())
-    calibration, _ = resolve_calibration(codes, None)
-    codes = resolve_patterns(codes, calibration, "bowl")
+def test_requested_phi_keeps_the_clamps(full_bowl) -> None:  # type: ignore[no-untyped-def]
+    codes, calibration, _ = full_bowl
     edges = {p.key: p.pattern.clamp_mm for p in codes.patches if p.pattern and p.pattern.clamp_mm}
     assert len(edges) == len(codes.patches)  # the 3 x 3 bowl: every patch clamped
     moved = codes_for(codes, calibration, {k: 0.15 for k in edges})
@@ -459,4 +457,28 @@ def test_realignment_is_the_response_of_the_converged_alignment() -> None:
     ]
     measured = (fits[0] - fits[1]) / (2 * eps)
     assert np.abs(measured).max() > 0.05
-    assert np.abs(predicted - measured).max() < 0.01 * np.abs(measured).max()
+    # (measured 3e-7 of the largest; without the dq x r term 1.6 %)
+    assert np.abs(predicted - measured).max() < 1e-4 * np.abs(measured).max()
+
+
+def test_realignment_holds_what_its_probes_barely_hold(monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    # a fold inside a larger, nearly symmetric paraboloid: one slide is held by 6e-5 of the
+    # best held motion, where the plain least squares answers a bump with millimetres per unit
+    import shrinkfold.sim.metrics as metrics
+    from shrinkfold.sim.metrics import fold_distance, realignment
+
+    def target_height(x, y):  # type: ignore[no-untyped-def]
+        return 0.02 * x**2 + 0.05 * y**2 + 0.003 * x**3 + 0.002 * x * y**2
+
+    target = _surface(61, (12.0, 12.0), target_height)
+    fold_V, fold_F = _surface(
+        40, (8.0, 8.0), lambda x, y: 0.025 * x**2 + 0.045 * y**2 + 0.0025 * x**3
+    )
+    a = fold_distance(fold_V, fold_F, *target).aligned
+    up = np.array([0.0, 0.0, 1.0])
+    bump = np.exp(-((a[:, 0] - 3.0) ** 2 + (a[:, 1] - 2.0) ** 2) / 6.0)[:, None] * up
+    held = realignment(a, bump[None], target)[:, 0]
+    monkeypatch.setattr(metrics, "REALIGNMENT_RCOND", None)
+    free = realignment(a, bump[None], target)[:, 0]
+    assert np.abs(free).max() > 5.0  # mm (or rad) per unit of the bump
+    assert np.abs(held).max() < 0.5
