@@ -218,27 +218,6 @@ def exact_share(
     return share / (h[0] * h[1])
 
 
-def _exact_shares(
-    polygons: Sequence[Polygon],
-    xs: NDArray[np.float64],
-    ys: NDArray[np.float64],
-    h: tuple[float, float],
-) -> NDArray[np.float64]:
-    """:func:`exact_share` on the rows the polygons reach (a sampled pass finds them), slivers
-    under EXACT_SHARE_FLOOR dropped."""
-    touched: NDArray[np.bool_] = np.asarray((covered_share(polygons, xs, ys, h) > 0).any(axis=1))
-    # a row the polygons graze between sample rows lies next to one they cover
-    near = touched.copy()
-    near[:-1] |= touched[1:]
-    near[1:] |= touched[:-1]
-    share = np.zeros((len(ys), len(xs)))
-    rows = np.flatnonzero(near)
-    if len(rows):
-        share[rows] = exact_share(polygons, xs, ys[rows], h)
-    share[share < EXACT_SHARE_FLOOR] = 0.0
-    return share
-
-
 def build_mesh(
     layout: Layout, element_mm: float = 0.5, film_layers: int = 2, coverage: Coverage = "area"
 ) -> HexMesh:
@@ -267,7 +246,8 @@ def build_mesh(
     for side in ("top", "bottom"):
         polygons = [p for r in layout.resin[side] for p in r.polygons]
         if coverage == "exact":
-            share[side] = _exact_shares(polygons, xs, ys, (hx, hy)) * film
+            exact = exact_share(polygons, xs, ys, (hx, hy))
+            share[side] = np.where(exact < EXACT_SHARE_FLOOR, 0.0, exact) * film
         elif coverage == "area":
             share[side] = covered_share(polygons, xs, ys, (hx, hy)) * film
         else:

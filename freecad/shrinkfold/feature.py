@@ -155,7 +155,6 @@ class SelfFoldingSheet:
         obj.Status = "ok: " + ", ".join(
             f"{b.name} {b.volume_mm3:.3f} mm^3 ({b.solids} solids)" for b in bodies
         )
-        _add_warnings(obj)
         obj.Warnings = built.warnings
         if built.warnings:
             obj.Status += f"; {_count(built.warnings)} (Warnings)"

@@ -24,6 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from shrinkfold.calibration import Calibration, load_calibration
+from shrinkfold.clamp import ClampCurve
 from shrinkfold.codes import Codes, FilmSettings, Patch, Piece, grid_center
 from shrinkfold.errors import ShrinkfoldError, where_patch
 from shrinkfold.rules import AREA_EPS_MM2
@@ -128,6 +129,20 @@ def _grid(
     return (float(x0), float(y0)), out
 
 
+def _fit_clamps(
+    plan: MetricPlan, codes: Codes, cut_centroids: NDArray[np.float64], curve: ClampCurve
+) -> tuple[MetricPlan, dict[tuple[int, int], float]]:
+    """The clamp edge (mm) per patch of ``codes`` under ``plan``, and the plan with the
+    patches' range of scale where any patch is clamped (``cut_centroids``: the target
+    triangles' (m, 2) on the cut film, mm)."""
+    L = codes.patch_size_mm
+    scales = patch_scales(plan, codes.patches, L, cut_centroids)
+    clamps = patch_clamps(plan, codes.patches, L, scales, curve)
+    if clamps:
+        plan = replace(plan, patch_need=max(scales.values()) / min(scales.values()))
+    return plan, clamps
+
+
 def map_surface(
     surface: TriSurface,
     *,
@@ -168,17 +183,15 @@ def map_surface(
     V, F = surface.vertices, surface.faces
     w = vertex_areas(V, F)
     center = (V[:, :2] * w[:, None]).sum(0) / w.sum()
-    plan = curve = None
     if metric is None:
         metric = state.clamps()
-    if metric and calibration.clamp is not None:
-        curve = calibration.clamp.for_patch_size(patch_size_mm)
-        plan = plan_metric(V, F, flat.uv, curve)
+    curve = None if calibration.clamp is None else calibration.clamp.for_patch_size(patch_size_mm)
+    plan = None if curve is None else plan_metric(V, F, flat.uv, curve)
     clamps: dict[tuple[int, int], float] = {}
     normals = vertex_normals(V, F)
     # with metric control the cut is scaled by 1 / (R g): tried first, kept if any patch is
     # clamped (else the plain 1 / R layout, unchanged for developable targets)
-    for gain in ([plan.gain] if plan is not None and plan.gain > 1 else []) + [1.0]:
+    for gain in ([plan.gain] if metric and plan is not None and plan.gain > 1 else []) + [1.0]:
         cut_uv = center + (flat.uv - center) / (R * gain)
         piece = _outline(cut_uv, boundary_loop(F))
         sampler = Sampler(flat.uv, V, F, normals, center, R * gain)
@@ -193,20 +206,14 @@ def map_surface(
         if gain == 1.0:
             break
         assert plan is not None and curve is not None
-        scales = patch_scales(plan, codes.patches, patch_size_mm, cut_uv[F].mean(axis=1))
-        clamps = patch_clamps(plan, codes.patches, patch_size_mm, scales, curve)
+        plan, clamps = _fit_clamps(plan, codes, cut_uv[F].mean(axis=1), curve)
         if clamps:
-            plan = replace(plan, patch_need=max(scales.values()) / min(scales.values()))
             break
     unclamped = None
-    if not metric and calibration.clamp is not None:
+    if not metric and plan is not None and curve is not None and plan.gain > 1:
         # metric control turned off: what a dome's patches would have needed of it
-        curve = calibration.clamp.for_patch_size(patch_size_mm)
-        off = plan_metric(V, F, flat.uv, curve)
-        scales = patch_scales(off, codes.patches, patch_size_mm, cut_uv[F].mean(axis=1))
-        clamped = scales and patch_clamps(off, codes.patches, patch_size_mm, scales, curve)
-        if off.gain > 1 and clamped:
-            unclamped = replace(off, patch_need=max(scales.values()) / min(scales.values()))
+        off, would = _fit_clamps(plan, codes, cut_uv[F].mean(axis=1), curve)
+        unclamped = off if would else None
     result = SurfaceMap(
         name=name,
         codes=codes,
