@@ -3,7 +3,8 @@
 FreeCAD runs a start-up script (a subprocess with a temporary HOME into which the test installs the
 workbench): it makes a sheet from ``designs/coupons.py``, opens the panel through its command,
 edits one patch's code, exports, simulates, takes a screenshot of the whole screen
-(``test-artifacts/freecad_panel.png``) and writes a RESULT file before quitting.
+(``test-artifacts/freecad_panel.png``), then opens the panel of a second sheet whose build warns
+(``designs/bowl.py``: metric_range) and writes a RESULT file before quitting.
 """
 
 from __future__ import annotations
@@ -103,6 +104,24 @@ def shoot():
     proc = subprocess.run(["import", "-window", "root", shot], capture_output=True, text=True)
     result["shot"] = proc.returncode == 0 and os.path.isfile(shot)
     result["shot_stderr"] = proc.stderr[-500:]
+    warnings_step()
+
+def warnings_step():
+    # a design whose build warns: the sheet lists the warnings, the panel shows them
+    import freecad.shrinkfold as sf
+    from freecad.shrinkfold import panel as panel_mod
+    Gui.Control.closeDialog()
+    doc = App.ActiveDocument
+    bowl = sf.make_sheet(doc, os.environ["SF_WARN_DESIGN"])
+    doc.recompute()
+    result["warn_status"] = bowl.Status
+    result["warn_list"] = list(bowl.Warnings)
+    Gui.Selection.clearSelection()
+    Gui.Selection.addSelection(bowl)
+    Gui.runCommand("Shrinkfold_SheetPanel")
+    panel = panel_mod.SheetTaskPanel.current
+    result["warn_panel_obj"] = panel is not None and panel.obj.Name == bowl.Name
+    result["warn_label"] = panel.form.statusLabel.text() if panel is not None else None
     finish()
 
 QtCore.QTimer.singleShot(500, guarded(start))
@@ -117,6 +136,8 @@ def test_gui_opens_the_task_panel_and_screenshots_it(tmp_path: Path) -> None:
     install_workbench(home)
     design = tmp_path / "coupons.py"
     design.write_text((ROOT / "designs" / "coupons.py").read_text())
+    warn_design = tmp_path / "bowl.py"  # its clamps fall short of the dome's range: a warning
+    warn_design.write_text((ROOT / "designs" / "bowl.py").read_text())
     script = tmp_path / "sf_gui_start.py"
     script.write_text(STARTUP)
     result_file = tmp_path / "result.json"
@@ -127,6 +148,7 @@ def test_gui_opens_the_task_panel_and_screenshots_it(tmp_path: Path) -> None:
         "HOME": str(home),
         "QTWEBENGINE_DISABLE_SANDBOX": "1",  # FACTS: the GUI as root
         "SF_DESIGN": str(design),
+        "SF_WARN_DESIGN": str(warn_design),
         "SF_RESULT": str(result_file),
         "SF_SHOT": str(SHOT),
         "SF_EXPORT": str(tmp_path / "export"),
@@ -159,6 +181,12 @@ def test_gui_opens_the_task_panel_and_screenshots_it(tmp_path: Path) -> None:
     assert "phi designed vs predicted" in got["sim_text"]
     assert got["folded_mesh"]
     assert got["shot"], got["shot_stderr"]
+    # the warning design: built (ok), its warnings counted in Status, listed, and on the panel
+    assert got["warn_status"].startswith("ok"), got["warn_status"]
+    assert "warning" in got["warn_status"] and "(Warnings)" in got["warn_status"]
+    assert any("metric_range" in line for line in got["warn_list"]), got["warn_list"]
+    assert got["warn_panel_obj"]
+    assert got["warn_label"] == "\n".join(got["warn_list"]), got["warn_label"]
 
     from PIL import Image, ImageStat
 
