@@ -116,13 +116,24 @@ class CouponSimulator:
     def simulate_clamp(self, edge_mm: float, material: Material) -> tuple[float, bool]:
         """The linear in-plane shrink of one coupon with a two-sided clamp of ``edge_mm`` (0 =
         bare) and no other resin: sqrt(folded / flat mid-surface area)."""
-        from shrinkfold.sim.output import mid_surface
-
         from shrinkfold.codes import CLAMP_PARAM
-        from shrinkfold.surface.mesh import face_areas
 
         pattern = Pattern(params={CLAMP_PARAM: edge_mm} if edge_mm > 0 else {})
-        mesh = self._coupon_mesh("dual_axis", pattern)
+        shrink, _, converged = self.simulate_shrink(pattern, material)
+        return shrink, converged
+
+    def simulate_shrink(
+        self, pattern: Pattern, material: Material, ptype: PatchType = "dual_axis"
+    ) -> tuple[float, CaliperReading, bool]:
+        """One coupon of ``pattern`` (orientation up), solved cold: its linear in-plane shrink
+        sqrt(folded / flat film mid-surface area), its caliper reading, and whether it
+        converged. A bending pattern's own shrink is what the clamp table (bare coupons)
+        leaves out (docs/patterns.md, "What limits the domes")."""
+        from shrinkfold.sim.output import mid_surface
+
+        from shrinkfold.surface.mesh import face_areas
+
+        mesh = self._coupon_mesh(ptype, pattern)
         solver = ShapeMatchingSolver(build_model(mesh, material))
         result = solver.solve(
             State(mesh.vertices), max_iterations=self.max_iterations, tol=self.tol
@@ -130,7 +141,11 @@ class CouponSimulator:
         used, tris = mid_surface(mesh)
         folded = face_areas(result.state.positions[used], tris).sum()
         flat = face_areas(mesh.vertices[used], tris).sum()
-        return math.sqrt(folded / flat), result.converged
+        centre = (self.L / 2, self.L / 2)
+        reading = read_patch(
+            mesh, result.state.positions, centre, self.L, 0.0, ptype == "dual_axis"
+        )
+        return math.sqrt(folded / flat), reading, result.converged
 
     def simulate_tile(self, pattern: Pattern, material: Material) -> tuple[float, bool]:
         """The phi a one-axis ``pattern`` bends a part to: a strip of TILE patches of it along
