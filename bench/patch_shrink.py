@@ -6,7 +6,9 @@ patterns do to that shrink, and what a clamp does to their bending, on lone 10 m
 the shipped material: the bare film, the paper's crosses, each synthesized dual-axis family
 member, clamps alone, and crosses under clamps. ``shrink`` is sqrt(folded / flat mid-surface
 area) (linear), ``delta`` its excess over the bare film, ``phi_sim`` the simulator's caliper
-reading (before the lookup's transfer onto Table 2). About 15 s on 2 cores.
+reading (before the lookup's transfer onto Table 2). About 20 s on 2 cores. A 9 mm
+clamp covers the whole of every cross (its arms end 0.5 mm from the patch's edges), so its rows
+are the clamp alone.
 
     python bench/patch_shrink.py [--element-mm 0.5] [--json]
 

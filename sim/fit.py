@@ -128,11 +128,15 @@ class CouponSimulator:
         """One coupon of ``pattern`` (orientation up), solved cold: its linear in-plane shrink
         sqrt(folded / flat film mid-surface area), its caliper reading, and whether it
         converged. A bending pattern's own shrink is what the clamp table (bare coupons)
-        leaves out (docs/patterns.md, "What limits the domes")."""
+        leaves out (docs/patterns.md, "What limits the domes"). Lines patterns
+        (``params.line_pitch_mm``) need their own coupon (:meth:`simulate_pattern`) and are
+        refused."""
         from shrinkfold.sim.output import mid_surface
 
         from shrinkfold.surface.mesh import face_areas
 
+        if pattern.line_pitch_mm is not None:
+            raise ValueError("simulate_shrink: a lines pattern needs its own coupon")
         mesh = self._coupon_mesh(ptype, pattern)
         solver = ShapeMatchingSolver(build_model(mesh, material))
         result = solver.solve(
