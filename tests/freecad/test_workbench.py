@@ -138,3 +138,33 @@ emit({"status": obj.Status, "width": obj.width, "null": obj.Shape.isNull()})
     assert got["width"] == 2.5 and got["null"]
     assert got["status"].startswith("shrinkfold: error:")
     assert "bad.py line 2: ZeroDivisionError" in got["status"], got["status"]
+
+
+def test_failed_checks_allowed_reach_the_sheet_as_its_first_warning(tmp_path: Path) -> None:
+    """A sheet built with AllowFailedChecks: the build is kept, and the CLI's failed-checks line
+    (written because of --allow-failed-checks) comes through the bridge into Warnings."""
+    home = tmp_path / "home"
+    install_workbench(home)
+    design = tmp_path / "coupons.py"
+    design.write_text((ROOT / "designs" / "coupons.py").read_text())
+    script = """
+import os
+import FreeCAD as App
+import freecad.shrinkfold as sf
+doc = App.newDocument("wide")
+obj = sf.make_sheet(doc, os.environ["SF_DESIGN"], samples="all", per_row=12)
+doc.recompute()
+refused = obj.Status
+obj.AllowFailedChecks = True
+doc.recompute()
+emit({"refused": refused, "status": obj.Status, "warnings": list(obj.Warnings),
+      "null": obj.Shape.isNull()})
+"""
+    got = run_freecad(script, home, env={"SF_DESIGN": str(design)})
+    # 12 coupons in a row: 230 mm against the default printer's 96 mm field
+    assert got["refused"].startswith("shrinkfold: error: check printer_field failed")
+    assert got["status"].startswith("ok"), got["status"]
+    assert not got["null"]
+    first = got["warnings"][0]
+    assert first.startswith("shrinkfold: warning: 1 checks failed (written because of "), first
+    assert "printer_field" in first and "230.0 x 10.0 mm" in first
