@@ -42,7 +42,8 @@ from shrinkfold.sim.solver import (
 )
 
 from shrinkfold.calibration import Calibration
-from shrinkfold.codes import Codes
+from shrinkfold.clamp import ClampCurve
+from shrinkfold.codes import Codes, Patch
 from shrinkfold.errors import ShrinkfoldError, atomic_write_bytes, atomic_write_text
 from shrinkfold.layout import Layout
 from shrinkfold.profile_data import (
@@ -265,12 +266,42 @@ def simulate_layout(
     )
 
 
-def patch_metrics(codes: Codes, fold: Fold) -> list[dict[str, Any]]:
-    """Designed vs predicted caliper phi of every curved patch."""
+def patch_shrinks(fold: Fold, patches: list[Patch], patch_size_mm: float) -> list[float]:
+    """The linear in-plane shrink of each patch in the fold: sqrt(folded / flat area) of the
+    film mid-surface triangles whose rest centroid lies in the patch's square (its own frame,
+    as the caliper lays a coupon on it); nan for a patch the film does not reach."""
+    from shrinkfold.surface.mesh import face_areas
+
+    used, tris = mid_surface(fold.mesh)
+    rest = fold.mesh.vertices[used]
+    flat, folded = face_areas(rest, tris), face_areas(fold.positions[used], tris)
+    centroid = rest[tris].mean(axis=1)[:, :2]
     out = []
-    for p in sorted(codes.patches, key=lambda q: q.key):
-        if p.type == "flat" or p.clipped:
-            continue
+    for p in patches:
+        a = math.radians(p.axis_deg)
+        d = centroid - np.asarray(p.center_mm)
+        along = d[:, 0] * math.cos(a) + d[:, 1] * math.sin(a)
+        across = -d[:, 0] * math.sin(a) + d[:, 1] * math.cos(a)
+        inside = (np.abs(along) < patch_size_mm / 2) & (np.abs(across) < patch_size_mm / 2)
+        area = float(flat[inside].sum())
+        out.append(math.sqrt(float(folded[inside].sum()) / area) if area > 0 else math.nan)
+    return out
+
+
+def patch_metrics(
+    codes: Codes, fold: Fold, clamp: ClampCurve | None = None
+) -> list[dict[str, Any]]:
+    """Designed vs predicted caliper phi of every curved patch, and its in-plane shrink:
+    ``shrink_predicted`` in the fold, ``shrink_design`` what the layout assumed (the clamp
+    table's lone coupon for the patch's clamp, the bare film's without one; only with a
+    ``[clamp]`` table). A bending pattern's own shrink and the neighbours' pull are what
+    separate them (docs/patterns.md, "What limits the domes")."""
+    listed = [
+        p for p in sorted(codes.patches, key=lambda q: q.key) if p.type != "flat" and not p.clipped
+    ]
+    shrinks = patch_shrinks(fold, listed, codes.patch_size_mm)
+    out = []
+    for p, shrink in zip(listed, shrinks, strict=True):
         reading = read_patch(
             fold.mesh,
             fold.positions,
@@ -279,17 +310,20 @@ def patch_metrics(codes: Codes, fold: Fold) -> list[dict[str, Any]]:
             p.axis_deg,
             p.type == "dual_axis",
         )
-        out.append(
-            {
-                "row": p.row,
-                "col": p.col,
-                "type": p.type,
-                "phi_design": round(p.phi, 4),
-                "phi_predicted": round(reading.phi, 4),
-                "depth_mm": round(reading.depth_mm, 4),
-                "width_mm": round(reading.width_mm, 4),
-            }
-        )
+        row: dict[str, Any] = {
+            "row": p.row,
+            "col": p.col,
+            "type": p.type,
+            "phi_design": round(p.phi, 4),
+            "phi_predicted": round(reading.phi, 4),
+            "depth_mm": round(reading.depth_mm, 4),
+            "width_mm": round(reading.width_mm, 4),
+            "shrink_predicted": round(shrink, 5) if math.isfinite(shrink) else None,
+        }
+        if clamp is not None:
+            edge = (p.pattern.clamp_mm if p.pattern is not None else None) or 0.0
+            row["shrink_design"] = round(clamp.shrink_for(edge), 5)
+        out.append(row)
     return out
 
 
@@ -355,7 +389,13 @@ def run_simulation_stage(
             "temperature_c": [round(t, 2) for t in fold.temperatures_c],
             "shrink_fraction": [round(f, 4) for f in fold.fractions],
         },
-        "patches": patch_metrics(codes, fold),
+        "patches": patch_metrics(
+            codes,
+            fold,
+            None
+            if calibration.clamp is None
+            else calibration.clamp.for_patch_size(codes.patch_size_mm),
+        ),
     }
     target = folder / "target.ply"
     if target.is_file():

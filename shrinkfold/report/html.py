@@ -140,8 +140,8 @@ def _status(ok: bool, severity: str = "error") -> str:
 
 
 def _patch_rows(codes: dict[str, Any], metrics: dict[str, Any] | None) -> tuple[str, int]:
-    """The per-patch table (phi designed vs predicted) and the number of patches off by more than
-    :data:`PHI_TOLERANCE`."""
+    """The per-patch table (phi and in-plane shrink designed vs predicted) and the number of
+    patches off by more than :data:`PHI_TOLERANCE` in phi."""
     predicted = {(p["row"], p["col"]): p for p in (metrics or {}).get("patches", []) if "row" in p}
     rows, classes, off = [], [], 0
     for p in codes.get("patches", []):
@@ -149,11 +149,16 @@ def _patch_rows(codes: dict[str, Any], metrics: dict[str, Any] | None) -> tuple[
         pattern = p.get("pattern") or {}
         pred = predicted.get(key)
         phi_pred, diff, cls = "—", "—", ""
+        shrink_design, shrink_pred = "—", "—"
         if pred is not None:
             delta = float(pred["phi_predicted"]) - float(p["phi"])
             phi_pred, diff = f"{pred['phi_predicted']:.3f}", f"{delta:+.3f}"
             if abs(delta) > PHI_TOLERANCE:
                 cls, off = "off", off + 1
+            if pred.get("shrink_design") is not None:
+                shrink_design = f"{pred['shrink_design']:.4f}"
+            if pred.get("shrink_predicted") is not None:
+                shrink_pred = f"{pred['shrink_predicted']:.4f}"
         rows.append(
             [
                 f"{p['row']}, {p['col']}",
@@ -164,11 +169,13 @@ def _patch_rows(codes: dict[str, Any], metrics: dict[str, Any] | None) -> tuple[
                 f"{p['phi']:.3f}",
                 phi_pred,
                 diff,
+                shrink_design,
+                shrink_pred,
             ]
         )
         classes.append(cls)
     head = ["patch (row, col)", "type", "axis °", "orientation", "pattern", "φ designed",
-            "φ predicted", "Δφ"]  # fmt: skip
+            "φ predicted", "Δφ", "shrink designed", "shrink predicted"]  # fmt: skip
     return _table(head, rows, classes), off
 
 

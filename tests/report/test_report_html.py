@@ -125,12 +125,15 @@ def test_report_of_a_simulated_build(cli: Callable[..., Any], root: Path, tmp_pa
     masks = sorted((out / "masks").glob("*/*.png"))  # both sides: the coupons print on both
     assert sum("bottom layer" not in s for s in dom.images) >= 2  # codes map + fold picture
     assert len(dom.images) == 2 + len(masks)
-    # the table carries each patch's designed and predicted phi from metrics.json
+    # the table carries each patch's designed and predicted phi and shrink from metrics.json
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["patches"]
+    assert "shrink predicted" in text
     for patch in metrics["patches"]:
         assert f"{patch['phi_design']:.3f}" in text
         assert f"{patch['phi_predicted']:.3f}" in text
+        assert f"{patch['shrink_design']:.4f}" in text
+        assert f"{patch['shrink_predicted']:.4f}" in text
     for check in json.loads((out / "check.json").read_text())["checks"]:
         assert check["detail"] in text
 

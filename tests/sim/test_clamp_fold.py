@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import pytest
 from shrinkfold.sim.fit import CouponSimulator
@@ -62,6 +63,22 @@ def test_clamps_fold_the_bowl_closer(cli, tmp_path: Path) -> None:  # type: igno
         clamped = [p for p in codes["patches"] if "clamp_mm" in p["pattern"].get("params", {})]
         assert bool(clamped) == (not flag)
         figures[flag] = metrics["hausdorff_mm"]
+        # the centre patch (the one the outline does not clip): the shrink the layout assumed
+        # (the clamp table at its clamp, the bare film's without) against the fold's
+        (centre,) = metrics["patches"]
+        table = load_calibration().clamp
+        assert table is not None
+        edge = 0.0 if flag else clamped_edge(codes, centre)
+        assert centre["shrink_design"] == pytest.approx(table.shrink_for(edge), abs=1e-5)
+        if not flag:  # measured: 0.98317 against 0.98433 for the 9 mm clamp
+            assert edge > 8.0
+            assert abs(centre["shrink_predicted"] - centre["shrink_design"]) < 0.005
     # measured: max 5.09 -> 3.03 mm, mean 1.48 -> 0.89 mm (docs/patterns.md)
     assert figures[""]["max"] < 0.75 * figures["--no-clamps"]["max"]
     assert figures[""]["mean"] < 0.75 * figures["--no-clamps"]["mean"]
+
+
+def clamped_edge(codes: dict[str, Any], row: dict[str, Any]) -> float:
+    """The clamp edge (mm) of the patch of ``codes.json`` that a metrics row names."""
+    (patch,) = [p for p in codes["patches"] if (p["row"], p["col"]) == (row["row"], row["col"])]
+    return float(patch["pattern"]["params"]["clamp_mm"])

@@ -6,9 +6,11 @@ import json
 from pathlib import Path
 
 import numpy as np
+import pytest
 from PIL import Image
 from shrinkfold.sim.output import read_ply
 
+from shrinkfold.calibration import load_calibration
 from tests.conftest import ROOT
 
 #: The issue's one-axis target (met since the area term: worst 0.0175 in this build) and what the
@@ -28,6 +30,17 @@ def test_coupon_sheet_fold_against_table_2(cli, tmp_path: Path) -> None:  # type
     for row in rows:
         bound = ONE_AXIS_BOUND if row["type"] == "one_axis" else DUAL_AXIS_BOUND
         assert abs(row["phi_predicted"] - row["phi_design"]) < bound, row
+    # in-plane shrink: no clamps, so the layout assumed the bare film's everywhere; the bare
+    # coupons shrink by it, and more resin keeps more of the length (1 mm cross +0.0034 ...
+    # 2.5 mm bars +0.0100, measured)
+    bare = load_calibration().clamp
+    assert bare is not None
+    for ptype in ("one_axis", "dual_axis"):
+        typed = sorted((r for r in rows if r["type"] == ptype), key=lambda r: r["phi_design"])
+        assert all(r["shrink_design"] == pytest.approx(bare.bare, abs=1e-5) for r in typed)
+        assert typed[0]["shrink_predicted"] == pytest.approx(bare.bare, abs=5e-4)
+        shrinks = [r["shrink_predicted"] for r in typed]
+        assert shrinks == sorted(shrinks) and shrinks[-1] - shrinks[0] > 0.008, shrinks
     V, F = read_ply(out / "folded_mid.ply")
     assert len(F) and np.isfinite(V).all()
     solid, _ = read_ply(out / "folded.ply")
