@@ -288,13 +288,19 @@ def patch_shrinks(fold: Fold, patches: list[Patch], patch_size_mm: float) -> lis
     return out
 
 
+def _finite(value: float, digits: int) -> float | None:
+    """``value`` rounded, or None (JSON null) where the reading failed (NaN)."""
+    return round(value, digits) if math.isfinite(value) else None
+
+
 def patch_metrics(
     codes: Codes, fold: Fold, clamp: ClampCurve | None = None
 ) -> list[dict[str, Any]]:
     """Designed vs predicted caliper phi of every curved patch, and its in-plane shrink:
     ``shrink_predicted`` in the fold, ``shrink_design`` what the layout assumed (the clamp
     table's lone coupon for the patch's clamp, the bare film's without one; only with a
-    ``[clamp]`` table). A bending pattern's own shrink and the neighbours' pull are what
+    ``[clamp]`` table and no ``film.shrink_ratio`` override). A reading that fails is None.
+    A bending pattern's own shrink and the neighbours' pull are what
     separate them (docs/patterns.md, "What limits the domes")."""
     listed = [
         p for p in sorted(codes.patches, key=lambda q: q.key) if p.type != "flat" and not p.clipped
@@ -315,12 +321,13 @@ def patch_metrics(
             "col": p.col,
             "type": p.type,
             "phi_design": round(p.phi, 4),
-            "phi_predicted": round(reading.phi, 4),
-            "depth_mm": round(reading.depth_mm, 4),
-            "width_mm": round(reading.width_mm, 4),
-            "shrink_predicted": round(shrink, 5) if math.isfinite(shrink) else None,
+            "phi_predicted": _finite(reading.phi, 4),
+            "depth_mm": _finite(reading.depth_mm, 4),
+            "width_mm": _finite(reading.width_mm, 4),
+            "shrink_predicted": _finite(shrink, 5),
         }
-        if clamp is not None:
+        # the table describes the calibration's film: not one codes.json overrides the shrink of
+        if clamp is not None and codes.film.shrink_ratio is None:
             edge = (p.pattern.clamp_mm if p.pattern is not None else None) or 0.0
             row["shrink_design"] = round(clamp.shrink_for(edge), 5)
         out.append(row)

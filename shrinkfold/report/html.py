@@ -150,11 +150,12 @@ def _patch_rows(codes: dict[str, Any], metrics: dict[str, Any] | None) -> tuple[
         pred = predicted.get(key)
         phi_pred, diff, cls = "—", "—", ""
         shrink_design, shrink_pred = "—", "—"
-        if pred is not None:
+        if pred is not None and pred.get("phi_predicted") is not None:
             delta = float(pred["phi_predicted"]) - float(p["phi"])
             phi_pred, diff = f"{pred['phi_predicted']:.3f}", f"{delta:+.3f}"
             if abs(delta) > PHI_TOLERANCE:
                 cls, off = "off", off + 1
+        if pred is not None:
             if pred.get("shrink_design") is not None:
                 shrink_design = f"{pred['shrink_design']:.4f}"
             if pred.get("shrink_predicted") is not None:
@@ -327,7 +328,7 @@ def report_html(folder: Path, name: str) -> str:
         _section("summary", "Summary", _table(["", ""], summary_rows)),
         _section("codes", "Codes map", codes_fig or '<p class="note">No codes map.</p>'),
         _section("fold", "Fold", fold_figs),
-        _section("patches", "Per-patch curvature φ: designed vs predicted", patches_html),
+        _section("patches", "Per-patch φ and in-plane shrink: designed vs predicted", patches_html),
         *(
             [_section("optimization", "Closed-loop optimisation", optimization_html)]
             if optimization_html

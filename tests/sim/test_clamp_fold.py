@@ -82,3 +82,36 @@ def clamped_edge(codes: dict[str, Any], row: dict[str, Any]) -> float:
     """The clamp edge (mm) of the patch of ``codes.json`` that a metrics row names."""
     (patch,) = [p for p in codes["patches"] if (p["row"], p["col"]) == (row["row"], row["col"])]
     return float(patch["pattern"]["params"]["clamp_mm"])
+
+
+@pytest.mark.parametrize("axis_deg", [0.0, 30.0])
+def test_patch_shrink_reads_a_uniform_shrink_and_skips_the_design_of_an_overridden_film(
+    axis_deg: float,
+) -> None:
+    """A patch whose film is scaled in-plane by 0.97 reads shrink 0.97 (any axis); the
+    designed shrink is the clamp table's, and absent where codes.json overrides the film's R."""
+    from dataclasses import replace
+
+    from shrinkfold.sim.mesh import build_mesh
+    from shrinkfold.sim.solver import SolveResult, State
+    from shrinkfold.sim.stage import Fold, patch_metrics
+
+    from shrinkfold.codes import CLAMP_PARAM, Codes, FilmSettings, Patch, Pattern
+    from shrinkfold.layout import layout_from_codes
+
+    clamp = load_calibration().clamp
+    assert clamp is not None
+    pattern = Pattern("cross", "bottom", 2.0, params={CLAMP_PARAM: 6.0})
+    patch = Patch(0, 0, (5.0, 5.0), "dual_axis", axis_deg, 0.1, "up", pattern=pattern)
+    codes = Codes(10.0, (patch,), film=FilmSettings(0.3, 0.1))
+    mesh = build_mesh(layout_from_codes(codes), 0.5)
+    shrunk = mesh.vertices.copy()
+    shrunk[:, :2] *= 0.97
+    result = SolveResult(State(shrunk), 0, True, [0.0], [0.0], 0.0)
+    fold = Fold(mesh, shrunk, [shrunk], result, 0)
+    (row,) = patch_metrics(codes, fold, clamp.for_patch_size(10.0))
+    assert row["shrink_predicted"] == pytest.approx(0.97, abs=1e-9)
+    assert row["shrink_design"] == pytest.approx(clamp.shrink_for(6.0), abs=1e-5)
+    overridden = replace(codes, film=FilmSettings(0.3, 0.1, shrink_ratio=0.95))
+    (row,) = patch_metrics(overridden, fold, clamp.for_patch_size(10.0))
+    assert "shrink_design" not in row and row["shrink_predicted"] == pytest.approx(0.97)
