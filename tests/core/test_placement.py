@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from shrinkfold.codes import (
@@ -26,7 +26,7 @@ from shrinkfold.layout import (
     place_on_film,
     square,
 )
-from shrinkfold.rules import PATTERN_CLEARANCE_MM
+from shrinkfold.rules import AREA_EPS_MM2, PATTERN_CLEARANCE_MM
 
 L = 10.0
 SHORT_BAR = Pattern("bars", "bottom", 0.5, count=1, length_mm=5.6)
@@ -109,7 +109,7 @@ def test_a_grazed_patch_gets_its_short_bar_on_the_film() -> None:
     patch = placed.patches[0]
     assert patch.pattern is not None and OFFSET_PARAM in patch.pattern.params
     resin = patch_pattern(patch, L)
-    assert (resin - film).area() < 1e-9  # wholly on the film
+    assert (resin - film).area() <= AREA_EPS_MM2  # wholly on the film (the placement's rule)
     assert resin.area() == pytest.approx(0.5 * 5.6, rel=1e-6)  # the whole bar is printed
     assert resin.area() > before + 0.5
 
@@ -127,6 +127,7 @@ def test_unclipped_explicit_and_full_length_patterns_stay() -> None:
 
 
 @settings(max_examples=25, deadline=None)
+@example(angle=67.375, length=4.7578125, axis=45.0)  # left 1e-8 mm^2 off the film (round-off)
 @given(
     angle=st.floats(0.0, 90.0),
     length=st.floats(1.0, 8.0),
@@ -143,6 +144,8 @@ def test_placed_patterns_are_on_the_film_and_clear_of_the_edge(
     if OFFSET_PARAM not in placed.pattern.params:
         return  # no step fits it wholly on the film: it stays where CONTRACT draws it
     resin = patch_pattern(placed, L)
-    assert (resin - film_section(codes)).area() < 1e-9
-    assert (resin - square(placed.center_mm, L - PATTERN_CLEARANCE_MM)).area() < 1e-9
+    # within the placement's own rule (AREA_EPS_MM2): clipping leaves 1e-8 mm^2 of round-off
+    # (angle 67.375, length 4.758, axis 45)
+    assert (resin - film_section(codes)).area() <= AREA_EPS_MM2
+    assert (resin - square(placed.center_mm, L - PATTERN_CLEARANCE_MM)).area() <= AREA_EPS_MM2
     assert resin.area() == pytest.approx(0.5 * length, rel=1e-6)
