@@ -54,13 +54,21 @@ def patch_vertices(
     mapper reads the target the same way). At an oblique axis the grid's square would hold
     the corners the caliper's chord does not cross, and read a wider, shallower patch."""
     h = mesh.element_mm
-    dx = mesh.origin[0] + (mesh.column[:, 0] + 0.5) * h - center[0]
-    dy = mesh.origin[1] + (mesh.column[:, 1] + 0.5) * h - center[1]
-    a = math.radians(axis_deg)
-    along = dx * math.cos(a) + dy * math.sin(a)
-    across = -dx * math.sin(a) + dy * math.cos(a)
-    inside = (np.abs(along) < size / 2) & (np.abs(across) < size / 2)
+    column_centres = np.asarray(mesh.origin)[None, :] + (mesh.column + 0.5) * h
+    inside = in_coupon_square(column_centres, center, size, axis_deg)
     return np.unique(mesh.hexes[inside].reshape(-1))
+
+
+def in_coupon_square(
+    points: Array, center: tuple[float, float], size: float, axis_deg: float = 0.0
+) -> NDArray[np.bool_]:
+    """(k,) which in-plane ``points`` (k, 2) mm lie in the coupon square laid on a patch: side
+    ``size`` about ``center``, its sides along the axis and across it."""
+    a = math.radians(axis_deg)
+    d = points - np.asarray(center, dtype=np.float64)[None, :]
+    along = d[:, 0] * math.cos(a) + d[:, 1] * math.sin(a)
+    across = -d[:, 0] * math.sin(a) + d[:, 1] * math.cos(a)
+    return np.asarray((np.abs(along) < size / 2) & (np.abs(across) < size / 2))
 
 
 def read_patch(

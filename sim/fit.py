@@ -131,9 +131,7 @@ class CouponSimulator:
         leaves out (docs/patterns.md, "What limits the domes"). Lines patterns
         (``params.line_pitch_mm``) need their own coupon (:meth:`simulate_pattern`) and are
         refused."""
-        from shrinkfold.sim.output import mid_surface
-
-        from shrinkfold.surface.mesh import face_areas
+        from shrinkfold.sim.output import mid_surface_areas
 
         if pattern.line_pitch_mm is not None:
             raise ValueError("simulate_shrink: a lines pattern needs its own coupon")
@@ -142,14 +140,12 @@ class CouponSimulator:
         result = solver.solve(
             State(mesh.vertices), max_iterations=self.max_iterations, tol=self.tol
         )
-        used, tris = mid_surface(mesh)
-        folded = face_areas(result.state.positions[used], tris).sum()
-        flat = face_areas(mesh.vertices[used], tris).sum()
+        _, flat, folded = mid_surface_areas(mesh, result.state.positions)
         centre = (self.L / 2, self.L / 2)
         reading = read_patch(
             mesh, result.state.positions, centre, self.L, 0.0, ptype == "dual_axis"
         )
-        return math.sqrt(folded / flat), reading, result.converged
+        return math.sqrt(folded.sum() / flat.sum()), reading, result.converged
 
     def simulate_tile(self, pattern: Pattern, material: Material) -> tuple[float, bool]:
         """The phi a one-axis ``pattern`` bends a part to: a strip of TILE patches of it along

@@ -54,6 +54,18 @@ def mid_surface(mesh: HexMesh) -> tuple[IntArray, IntArray]:
     return used.astype(np.int64), quads_to_triangles(inverse.reshape(-1, 4).astype(np.int64))
 
 
+def mid_surface_areas(mesh: HexMesh, positions: Array) -> tuple[Array, Array, Array]:
+    """The film mid-surface's triangles: rest centroids (q, 2) in-plane mm, flat areas (q,)
+    and folded areas (q,) at ``positions`` (n, 3), mm^2. sqrt(folded / flat) over a set of them
+    is that set's linear in-plane shrink."""
+    from shrinkfold.surface.mesh import face_areas
+
+    used, tris = mid_surface(mesh)
+    rest = mesh.vertices[used]
+    centroids = rest[tris].mean(axis=1)[:, :2]
+    return centroids, face_areas(rest, tris), face_areas(positions[used], tris)
+
+
 def ply_bytes(vertices: Array, faces: IntArray, colors: NDArray[np.uint8] | None = None) -> bytes:
     """Binary little-endian PLY of a triangle mesh (vertices mm, optional per-vertex RGB)."""
     v = np.ascontiguousarray(vertices, dtype="<f4")

@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
-from shrinkfold.sim.caliper import read_patch
+from shrinkfold.sim.caliper import in_coupon_square, read_patch
 from shrinkfold.sim.mesh import HexMesh, build_mesh, estimate_size
 from shrinkfold.sim.model import Material, build_model
 from shrinkfold.sim.output import (
@@ -27,6 +27,7 @@ from shrinkfold.sim.output import (
     boundary_quads,
     gif_bytes,
     mid_surface,
+    mid_surface_areas,
     quads_to_triangles,
     render,
     screen_bounds,
@@ -268,21 +269,12 @@ def simulate_layout(
 
 def patch_shrinks(fold: Fold, patches: list[Patch], patch_size_mm: float) -> list[float]:
     """The linear in-plane shrink of each patch in the fold: sqrt(folded / flat area) of the
-    film mid-surface triangles whose rest centroid lies in the patch's square (its own frame,
-    as the caliper lays a coupon on it); nan for a patch the film does not reach."""
-    from shrinkfold.surface.mesh import face_areas
-
-    used, tris = mid_surface(fold.mesh)
-    rest = fold.mesh.vertices[used]
-    flat, folded = face_areas(rest, tris), face_areas(fold.positions[used], tris)
-    centroid = rest[tris].mean(axis=1)[:, :2]
+    film mid-surface triangles whose rest centroid lies in the coupon square the caliper lays
+    on the patch; nan for a patch the film does not reach."""
+    centroids, flat, folded = mid_surface_areas(fold.mesh, fold.positions)
     out = []
     for p in patches:
-        a = math.radians(p.axis_deg)
-        d = centroid - np.asarray(p.center_mm)
-        along = d[:, 0] * math.cos(a) + d[:, 1] * math.sin(a)
-        across = -d[:, 0] * math.sin(a) + d[:, 1] * math.cos(a)
-        inside = (np.abs(along) < patch_size_mm / 2) & (np.abs(across) < patch_size_mm / 2)
+        inside = in_coupon_square(centroids, p.center_mm, patch_size_mm, p.axis_deg)
         area = float(flat[inside].sum())
         out.append(math.sqrt(float(folded[inside].sum()) / area) if area > 0 else math.nan)
     return out
@@ -300,8 +292,8 @@ def patch_metrics(
     ``shrink_predicted`` in the fold, ``shrink_design`` what the layout assumed (the clamp
     table's lone coupon for the patch's clamp, the bare film's without one; only with a
     ``[clamp]`` table and no ``film.shrink_ratio`` override). A reading that fails is None.
-    A bending pattern's own shrink and the neighbours' pull are what
-    separate them (docs/patterns.md, "What limits the domes")."""
+    A bending pattern's own shrink and the neighbours' pull are what separate the two
+    (docs/patterns.md, "What limits the domes")."""
     listed = [
         p for p in sorted(codes.patches, key=lambda q: q.key) if p.type != "flat" and not p.clipped
     ]
@@ -326,7 +318,7 @@ def patch_metrics(
             "width_mm": _finite(reading.width_mm, 4),
             "shrink_predicted": _finite(shrink, 5),
         }
-        # the table describes the calibration's film: not one codes.json overrides the shrink of
+        # the clamp table describes the calibration's film, not one codes.json gives its own R
         if clamp is not None and codes.film.shrink_ratio is None:
             edge = (p.pattern.clamp_mm if p.pattern is not None else None) or 0.0
             row["shrink_design"] = round(clamp.shrink_for(edge), 5)
