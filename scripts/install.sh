@@ -40,5 +40,8 @@ fi
 .venv/bin/python -m pip install -q --no-deps --no-build-isolation -e .
 .venv/bin/python -c 'import cadquery, build123d, manifold3d, shrinkfold.cli' \
   || { echo "install: the CAD stack does not import" >&2; exit 1; }
+# numba compiles the solver's kernels once into sim/__pycache__; do it here, not in the first build
+echo "install: compiling the solver's kernels (numba)" >&2
+.venv/bin/python -c 'from shrinkfold.sim.kernels import main; main()' >&2
 touch .venv/.shrinkfold-installed
 echo "install: done (.venv/bin/shrinkfold)" >&2

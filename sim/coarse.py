@@ -28,8 +28,9 @@ from collections.abc import Callable
 import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
+from shrinkfold.sim import kernels
 from shrinkfold.sim.area import area_normal_factors
-from shrinkfold.sim.hessian import twist_factors
+from shrinkfold.sim.hessian import twist_factors_numpy
 from shrinkfold.sim.model import AreaTerm
 
 Array = NDArray[np.float64]
@@ -181,11 +182,9 @@ class CoarseSpace:
         phi = self.corner_weights[elements]
         S = self._rotation_columns(elements, corners, centres)
         centred = corners - corners.mean(axis=1, keepdims=True)
-        B = twist_factors(centred, targets[elements]) * root_w[:, None, None]  # (k, 24, 3)
+        B = twist_factors_numpy(centred, targets[elements]) * root_w[:, None, None]  # (k, 24, 3)
         if warp_relief:  # M = N - relief b b^T: the warp mode's columns b (x) e_d, subtracted
-            from shrinkfold.sim.solver import WARP_MODE
-
-            warp = np.einsum("a,de->ade", WARP_MODE, np.eye(3)).reshape(24, 3)
+            warp = _warp_columns()
             B = np.concatenate([B, warp[None] * (np.sqrt(warp_relief) * root_w)[:, None, None]], 2)
         if area is not None:  # the normal goes in as a fourth column, added, not subtracted
             g = area_normal_factors(
@@ -222,6 +221,37 @@ class CoarseSpace:
             A += np.matmul(normals, normals.transpose(0, 2, 1))
         return A
 
+    def _cell_blocks_numpy(
+        self, positions: Array, centres: Array, weights: Array, targets: Array,
+        area: AreaTerm | None, warp_relief: float,
+    ) -> Array:  # fmt: skip
+        """(cells, 24, 24) :meth:`_cell_blocks` over every cell, in blocks of COARSE_BLOCK."""
+        sums = np.empty((self.n_cells, 24, 24))
+        step = max(1, COARSE_BLOCK // self.cell_elements.shape[1])
+        for lo in range(0, self.n_cells, step):
+            sums[lo : lo + step] = self._cell_blocks(
+                self.cell_elements[lo : lo + step],
+                positions,
+                centres,
+                weights,
+                targets,
+                area,
+                warp_relief,
+            )
+        return sums
+
+    def _cell_blocks_compiled(
+        self, positions: Array, centres: Array, weights: Array, targets: Array,
+        area: AreaTerm | None, warp_relief: float,
+    ) -> Array:  # fmt: skip
+        """(cells, 24, 24) the same sums by the compiled kernel (sim/kernels.py), in one pass."""
+        warp = _warp_columns()
+        return kernels.cell_blocks(
+            self.cell_elements, self.hexes, positions, centres, self.element_nodes,
+            self.corner_weights, targets, np.sqrt(weights), warp, float(np.sqrt(warp_relief)),
+            area,
+        )  # fmt: skip
+
     def assemble(
         self,
         positions: Array,
@@ -241,18 +271,8 @@ class CoarseSpace:
             warp_relief: 1 - the warp mode's weight in E (as in L; sim/solver.py).
         """
         centres = self.centres(positions)
-        sums = np.empty((self.n_cells, 24, 24))
-        step = max(1, COARSE_BLOCK // self.cell_elements.shape[1])
-        for lo in range(0, self.n_cells, step):
-            sums[lo : lo + step] = self._cell_blocks(
-                self.cell_elements[lo : lo + step],
-                positions,
-                centres,
-                weights,
-                targets,
-                area,
-                warp_relief,
-            )
+        cell_sums = self._cell_blocks_compiled if kernels.AVAILABLE else self._cell_blocks_numpy
+        sums = cell_sums(positions, centres, weights, targets, area, warp_relief)
         data = np.bincount(self._slot, weights=sums.reshape(-1), minlength=len(self._indices))
         H = sp.csc_matrix((data, self._indices, self._indptr), shape=(self.size, self.size))
         # the pins' springs act on the translations of their vertices
@@ -267,6 +287,13 @@ class CoarseSpace:
         Pp = sp.csr_matrix(rows.reshape(-1, self.size))
         H = H + pin_weight * (Pp.T @ Pp)
         return sp.csc_matrix(H)
+
+
+def _warp_columns() -> Array:
+    """(24, 3) the hex warp mode's columns b (x) e_d in corner space (sim/solver.py WARP_MODE)."""
+    from shrinkfold.sim.solver import WARP_MODE  # the solver imports this module
+
+    return np.asarray(np.einsum("a,de->ade", WARP_MODE, np.eye(3)).reshape(24, 3))
 
 
 def _skew(r: Array) -> Array:

@@ -26,6 +26,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
+from shrinkfold.sim import kernels
 from shrinkfold.sim.area import area_exact_factors, area_tangent_factors
 from shrinkfold.sim.model import AreaTerm
 
@@ -35,7 +36,8 @@ TWIST_PAIRS = ((0, 1), (0, 2), (1, 2))
 
 
 def twist_factors(x: Array, targets: Array, project: bool = True) -> Array:
-    """(m, 24, 3) B with B B^T the projected twist part of every element's Hessian / 2 / w.
+    """(m, 24, 3) B with B B^T the projected twist part of every element's Hessian / 2 / w:
+    the compiled kernel (sim/kernels.py) where numba is there, else :func:`twist_factors_numpy`.
 
     Args:
         x: (m, 8, 3) centred corner positions, mm.
@@ -43,6 +45,13 @@ def twist_factors(x: Array, targets: Array, project: bool = True) -> Array:
         project: clamp to the positive semidefinite cone (False: the exact Hessian, which
             may be indefinite; for tests).
     """
+    if kernels.AVAILABLE:
+        return kernels.twist_factors(x, targets, project)
+    return twist_factors_numpy(x, targets, project)
+
+
+def twist_factors_numpy(x: Array, targets: Array, project: bool = True) -> Array:
+    """The numpy reference of :func:`twist_factors` (batched SVD and 3 x 3 eigenproblems)."""
     M = np.matmul(x.transpose(0, 2, 1), targets)
     U, s, Vt = np.linalg.svd(M)
     flip = np.linalg.det(U) * np.linalg.det(Vt) < 0  # the rotation, not a reflection

@@ -38,6 +38,7 @@ from typing import Any, Literal
 import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
+from shrinkfold.sim import kernels
 from shrinkfold.sim.area import area_projection
 from shrinkfold.sim.coarse import CoarseSpace, two_level_inverse
 from shrinkfold.sim.hessian import HessianAssembler
@@ -164,14 +165,14 @@ def polar_rotations(M: Array) -> Array:
     return R
 
 
-def _area_part(area: AreaTerm, block: slice, x: Array) -> tuple[float, Array]:
+def _area_part(area: AreaTerm, block: slice | NDArray[np.int64], x: Array) -> tuple[Array, Array]:
     """The area term of the elements ``block`` at their centred corners ``x`` (k, 8, 3): its
-    energy and its share w_a Q P^T (k, 8, 3) of the right-hand side's corner vectors."""
+    energies (k,) and its share w_a Q P^T (k, 8, 3) of the right-hand side's corner vectors."""
     Q = area.inplane[block]
     P, distance = area_projection(np.matmul(x.transpose(0, 2, 1), Q), area.targets[block])
     w_a = area.weights[block]
     P *= w_a[:, None, None]
-    return float(np.dot(w_a, distance)), np.matmul(Q, P.transpose(0, 2, 1))
+    return w_a * distance, np.matmul(Q, P.transpose(0, 2, 1))
 
 
 @dataclass
@@ -224,19 +225,30 @@ def _is_stalled(energies: list[float], window: int) -> bool:
     return energies[-window - 1] - energies[-1] <= 1e-9 * max(energies[-1], 1e-300)
 
 
-class _Factor:
-    """A prefactorised SPD matrix: CHOLMOD if scikit-sparse is installed, else SuperLU."""
+#: CHOLMOD's mode for L, which is solved once or twice per step for hundreds of steps per
+#: factorisation: its simplicial solves are faster than the supernodal ones on a film's pattern
+#: (100 mm benchmark: 53 against 60 ms per solve, the whole solve 198 against 219 s), for a
+#: slower factorisation (5.4 against 2.8 s). The Hessians, refactorised often, keep CHOLMOD's
+#: own choice ("auto").
+FINE_FACTOR_MODE = "simplicial"
 
-    def __init__(self, matrix: sp.csc_matrix) -> None:
+
+class _Factor:
+    """A prefactorised SPD matrix: CHOLMOD (``mode``: "auto", CHOLMOD's own choice, or
+    "supernodal" or "simplicial") if scikit-sparse is installed, else SuperLU."""
+
+    def __init__(self, matrix: sp.csc_matrix, mode: str = "auto") -> None:
         self.backend: str
         try:
             from sksparse.cholmod import cholesky
 
             try:  # nested dissection: 30 % less fill than AMD on a film, 25 % faster solves
-                self._solve: Callable[[Array], Array] = cholesky(matrix, ordering_method="metis")
+                self._solve: Callable[[Array], Array] = cholesky(
+                    matrix, ordering_method="metis", mode=mode
+                )
                 self.backend = "cholmod-metis"
             except Exception:  # a CHOLMOD built without METIS
-                self._solve = cholesky(matrix, ordering_method="amd")
+                self._solve = cholesky(matrix, ordering_method="amd", mode=mode)
                 self.backend = "cholmod-amd"
         except ImportError:  # pragma: no cover - the pinned install has scikit-sparse
             from scipy.sparse.linalg import splu
@@ -297,10 +309,14 @@ class ShapeMatchingSolver:
         self.pin_weight = float(pin_weight * L.diagonal().mean())
         k = len(self.pins)
         L = L + sp.coo_matrix((np.full(k, self.pin_weight), (self.pins, self.pins)), shape=(n, n))
-        self.L = L.tocsc()
-        self._L_products = self.L.tocsr()  # row-major: L @ x runs twice as fast as from CSC
+        # symmetric to the last bit (the duplicates' sums may round differently at (i, j) and
+        # (j, i)): the products below read L's CSC arrays as CSR
+        self.L = ((L + L.T) * 0.5).tocsc()
+        # row-major products (L @ x twice as fast as from CSC): L is symmetric, so its CSC
+        # arrays are its CSR arrays, and the transpose shares them (no second copy of L)
+        self._L_products = self.L.T
         self.pin_position = mesh.vertices[self.pins].copy()
-        self.factor = _Factor(self.L)
+        self.factor = _Factor(self.L, mode=FINE_FACTOR_MODE)
         self._hessian: HessianAssembler | None = None
         self._hessian_factor: _Factor | None = None
         self._coarse: CoarseSpace | None = None
@@ -316,34 +332,56 @@ class ShapeMatchingSolver:
 
     def _evaluate(self, positions: Array) -> tuple[Array, float, Array]:
         """Rotations (m, 3, 3), energy (without the pins) and the weighted rotated targets
-        w T R^T (m, 8, 3) whose scatter is the global step's right-hand side, in blocks of
-        LOCAL_BLOCK elements. (np.take and einsum: 7x and 6x faster here than fancy indexing
-        and mean over the corner axis.)"""
-        targets, weights, area = self.model.targets, self.weights, self.model.area
+        w T R^T (+ the area term's share) (m, 8, 3) whose scatter is the global step's
+        right-hand side: the compiled kernel (sim/kernels.py) where numba is there, with the
+        elements it flags redone by the numpy reference and its SVD fallback."""
+        if not kernels.AVAILABLE:
+            return self._evaluate_numpy(positions)
+        R, energies, weighted, bad = kernels.evaluate(
+            positions, self.hexes, self.model.targets, self.weights, WARP_MODE,
+            self.warp_relief, self.model.area,
+        )  # fmt: skip
+        if bad.any():
+            redo = np.flatnonzero(bad)
+            R[redo], energies[redo], weighted[redo] = self._evaluate_block(positions, redo)
+        return R, float(energies.sum()), weighted
+
+    def _evaluate_numpy(self, positions: Array) -> tuple[Array, float, Array]:
+        """The numpy reference of :meth:`_evaluate`, in blocks of LOCAL_BLOCK elements."""
         m = len(self.hexes)
         R = np.empty((m, 3, 3))
         weighted = np.empty((m, 8, 3))
         energy = 0.0
         for lo in range(0, m, LOCAL_BLOCK):
             block = slice(lo, min(m, lo + LOCAL_BLOCK))
-            x = self.centred_corners(positions, block)
-            T = targets[block]
-            R_b = polar_rotations(np.matmul(x.transpose(0, 2, 1), T))
-            rotated = np.matmul(T, R_b.transpose(0, 2, 1))
-            if area is not None:  # before x is overwritten by its residual
-                area_energy, area_weighted = _area_part(area, block, x)
-                energy += area_energy
-            x -= rotated
-            w = weights[block]
-            energy += float(np.einsum("m,mai,mai->", w, x, x))
-            if self.warp_relief:  # the targets have no warp: b^T x is the corners' own
-                warp = np.einsum("a,mai->mi", WARP_MODE, x)
-                energy -= self.warp_relief * float(np.einsum("m,mi,mi->", w, warp, warp))
-            R[block] = R_b
-            np.multiply(rotated, w[:, None, None], out=weighted[block])
-            if area is not None:
-                weighted[block] += area_weighted
+            R[block], energies, weighted[block] = self._evaluate_block(positions, block)
+            energy += float(energies.sum())
         return R, energy, weighted
+
+    def _evaluate_block(
+        self, positions: Array, block: slice | NDArray[np.int64]
+    ) -> tuple[Array, Array, Array]:
+        """The local step of the elements ``block`` in numpy (np.take and einsum: 7x and 6x
+        faster here than fancy indexing and mean over the corner axis): rotations (k, 3, 3),
+        energies (k,) and weighted projections (k, 8, 3)."""
+        targets, area = self.model.targets, self.model.area
+        x = self.centred_corners(positions, block)
+        T = targets[block]
+        R_b = polar_rotations(np.matmul(x.transpose(0, 2, 1), T))
+        rotated = np.matmul(T, R_b.transpose(0, 2, 1))
+        if area is not None:  # before x is overwritten by its residual
+            area_energies, area_weighted = _area_part(area, block, x)
+        x -= rotated
+        w = self.weights[block]
+        energies = w * np.einsum("mai,mai->m", x, x)
+        if self.warp_relief:  # the targets have no warp: b^T x is the corners' own
+            warp = np.einsum("a,mai->mi", WARP_MODE, x)
+            energies -= self.warp_relief * w * np.einsum("mi,mi->m", warp, warp)
+        weighted = rotated * w[:, None, None]
+        if area is not None:
+            energies += area_energies
+            weighted += area_weighted
+        return R_b, energies, weighted
 
     def residual_corners(self, positions: Array) -> Array:
         """(m, 8, 3) half of each element's energy gradient per unit of its weight w (the area
@@ -372,6 +410,8 @@ class ShapeMatchingSolver:
     ) -> Array:
         """(n, 3): per-corner vectors (k, 8, 3) of ``elements`` summed into their vertices."""
         n = self.L.shape[0]
+        if kernels.AVAILABLE and isinstance(elements, slice) and elements == slice(None):
+            return kernels.scatter(vectors, self.hexes, n)
         corners = self.hexes[elements].reshape(-1)
         out = np.empty((n, 3))
         for i in range(3):

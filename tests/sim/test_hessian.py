@@ -14,6 +14,7 @@ from shrinkfold.sim.hessian import HessianAssembler, twist_factors
 from shrinkfold.sim.mesh import build_mesh
 from shrinkfold.sim.model import build_model
 from shrinkfold.sim.solver import N8, ShapeMatchingSolver, State
+from shrinkfold.sim.stage import align_rigid
 
 from shrinkfold.layout import layout_from_codes
 from tests.sim.test_sim import MATERIAL, coupon
@@ -165,4 +166,7 @@ def test_a_dearer_refresh_is_made_less_often() -> None:
     assert all(r.converged for r in results)
     assert results[0].iterations > 30  # long enough for several refreshes
     assert 1 <= counts[1] < counts[0]
-    assert np.abs(results[0].state.positions - results[1].state.positions).max() < 1e-4
+    # the same fold up to the (nearly free) rigid rotation about the pins
+    a, b = results[0].state.positions, results[1].state.positions
+    R, t = align_rigid(b, a)
+    assert np.abs(b @ R.T + t - a).max() < 1e-4

@@ -170,3 +170,15 @@ def test_caliper_reads_an_analytic_cylinder() -> None:
     width = 2 * rho * math.sin(half)  # the bottom face's rim edges
     assert reading.width_mm == pytest.approx(width, rel=2e-3)
     assert reading.depth_mm == pytest.approx(depth, rel=5e-3)
+
+
+def test_the_local_global_matrix_is_exactly_symmetric() -> None:
+    """The solver's products use L's transpose (its CSC arrays read as CSR, no second copy),
+    which is L itself only if L is symmetric to the last bit."""
+    # without the area term, summing the duplicates left 66 entries of this L 1.4e-17 off
+    mesh = build_mesh(layout_from_codes(coupon(1.5)), 0.5)
+    solver = ShapeMatchingSolver(build_model(mesh, MATERIAL))
+    L = solver.L
+    assert abs(L - L.T).max() == 0.0
+    x = np.random.default_rng(3).normal(size=(L.shape[0], 3))
+    assert np.array_equal(solver._L_products @ x, L @ x)
