@@ -112,6 +112,9 @@ def weighted_centring(warp_weight: float) -> Array:
 #: and every numpy pass then runs at memory speed (measured 2x slower per element).
 LOCAL_BLOCK = 8192
 
+#: Elements per chunk of L's assembly (:func:`assemble_vertex_matrix`): 64 entries each.
+ASSEMBLY_CHUNK = 16384
+
 #: Newton iterations of the polar decomposition at most, cold and warm-started.
 POLAR_ITERATIONS = 12
 #: Stop when no entry of the iterate moved more than this (quadratic convergence: the
@@ -195,6 +198,35 @@ class SolveResult:
     seconds: float
     timings: dict[str, float] = field(default_factory=dict)
     stalled: bool = False
+
+
+def assemble_vertex_matrix(
+    hexes: NDArray[np.int64],
+    element_blocks: Callable[[slice], Array],
+    n_vertices: int,
+    chunk: int = ASSEMBLY_CHUNK,
+) -> sp.csc_matrix:
+    """The (n, n) sum of the elements' (8, 8) blocks on their corners, in chunks of ``chunk``
+    elements: one COO of all the blocks at once (three 64 m arrays and scipy's conversion)
+    peaked at 330 MB on the 100 mm benchmark film, over twice the matrix it makes.
+
+    Args:
+        hexes: (m, 8) vertex indices. element_blocks: the (k, 8, 8) blocks of a slice of
+            the elements. n_vertices: n.
+    """
+    m = len(hexes)
+    index = np.int32 if n_vertices < 2**31 else np.int64
+    total: sp.csc_matrix | None = None
+    for lo in range(0, max(m, 1), chunk):
+        block = slice(lo, min(m, lo + chunk))
+        h = hexes[block].astype(index)
+        rows = np.repeat(h, 8, axis=1).reshape(-1)
+        cols = np.tile(h, (1, 8)).reshape(-1)
+        vals = element_blocks(block).reshape(-1)
+        part = sp.csc_matrix((vals, (rows, cols)), shape=(n_vertices, n_vertices))
+        total = part if total is None else total + part
+    assert total is not None
+    return total
 
 
 def piece_pins(L: sp.spmatrix, rest: Array) -> NDArray[np.int64]:
@@ -292,19 +324,22 @@ class ShapeMatchingSolver:
         self.hexes = hexes
         self.weights = model.weights
         w = model.weights
-        rows = np.repeat(hexes, 8, axis=1).reshape(-1)
-        cols = np.tile(hexes, (1, 8)).reshape(-1)
         if not 0.0 < warp_weight <= 1.0:
             raise ValueError(f"warp_weight must be in (0, 1], got {warp_weight:g}")
         #: 1 - the warp mode's weight: what the energy takes off |N X - T R^T|^2 along b
         self.warp_relief = 1.0 - float(warp_weight)
-        blocks = w[:, None, None] * weighted_centring(warp_weight)[None, :, :]
+        metric = weighted_centring(warp_weight)
         area = model.area
-        if area is not None:  # the area term's quadratic part, w_a Q Q^T
-            Q = area.inplane
-            blocks = blocks + area.weights[:, None, None] * np.einsum("mak,mbk->mab", Q, Q)
-        vals = blocks.reshape(-1)
-        L = sp.coo_matrix((vals, (rows, cols)), shape=(n, n)).tocsc()
+
+        def element_blocks(block: slice) -> Array:
+            """(k, 8, 8) the elements' blocks of L: w M (+ the area term's w_a Q Q^T)."""
+            blocks = w[block, None, None] * metric[None, :, :]
+            if area is not None:
+                Q = area.inplane[block]
+                blocks += area.weights[block, None, None] * np.einsum("mak,mbk->mab", Q, Q)
+            return blocks
+
+        L = assemble_vertex_matrix(hexes, element_blocks, n)
         self.pins = piece_pins(L, mesh.vertices)
         self.pin_weight = float(pin_weight * L.diagonal().mean())
         k = len(self.pins)

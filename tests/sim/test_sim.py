@@ -11,7 +11,12 @@ from hypothesis import strategies as st
 from shrinkfold.sim.caliper import read_patch
 from shrinkfold.sim.mesh import FILM, RESIN_BOTTOM, RESIN_TOP, build_mesh
 from shrinkfold.sim.model import Material, build_model
-from shrinkfold.sim.solver import ShapeMatchingSolver, State, polar_rotations
+from shrinkfold.sim.solver import (
+    ShapeMatchingSolver,
+    State,
+    assemble_vertex_matrix,
+    polar_rotations,
+)
 from shrinkfold.sim.stage import SimSettings, centre_frame, check_memory
 
 from shrinkfold.codes import Codes, Patch, Pattern
@@ -182,3 +187,26 @@ def test_the_local_global_matrix_is_exactly_symmetric() -> None:
     assert abs(L - L.T).max() == 0.0
     x = np.random.default_rng(3).normal(size=(L.shape[0], 3))
     assert np.array_equal(solver._L_products @ x, L @ x)
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    n_vertices=st.integers(8, 40),
+    n_elements=st.integers(1, 30),
+    chunk=st.integers(1, 32),
+    seed=st.integers(0, 2**16),
+)
+def test_chunked_assembly_is_the_sum_of_the_element_blocks(
+    n_vertices: int, n_elements: int, chunk: int, seed: int
+) -> None:
+    """L assembled in chunks of elements is every element's (8, 8) block added on its corners
+    (the chunks' sums may round differently: 1e-12)."""
+    rng = np.random.default_rng(seed)
+    hexes = np.stack([rng.choice(n_vertices, 8, replace=False) for _ in range(n_elements)])
+    blocks = rng.normal(size=(n_elements, 8, 8))
+    L = assemble_vertex_matrix(hexes, lambda b: blocks[b].copy(), n_vertices, chunk=chunk)
+    dense = np.zeros((n_vertices, n_vertices))
+    for h, b in zip(hexes, blocks, strict=True):
+        dense[np.ix_(h, h)] += b
+    assert L.shape == (n_vertices, n_vertices)
+    np.testing.assert_allclose(L.toarray(), dense, rtol=0, atol=1e-12)
