@@ -124,7 +124,7 @@ def main() -> int:
         "peak_rss_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
         "z_span_mm": round(float(np.ptp(z[film])), 3),
         "split_s": {k: round(v, 3) for k, v in result.timings.items()},
-        "backend": solver.factor.backend,
+        "backend": solver.factor_backend,
         "method": args.method or "default",
         "hessian_every": args.hessian_every,
         "newton": args.newton if args.hessian_every else "none",

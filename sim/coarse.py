@@ -307,7 +307,8 @@ def two_level_inverse(
     fine_solve: Callable[[Array], Array],
     positions: Array,
 ) -> Callable[[Array], Array]:
-    """H0^-1 q = L^-1 q + P H_c^-1 P^T q for (n, 3) arrays q, with P taken at ``positions``."""
+    """H0^-1 q = F q + P H_c^-1 P^T q for (n, 3) arrays q, with P taken at ``positions`` and
+    F = ``fine_solve`` (the solver's diag(L)^-1; L^-1 works as well, at a factor's cost)."""
     x = positions.copy()
     centres = space.centres(x)
 

@@ -115,6 +115,8 @@ class OptimizeSettings:
         distance_trust: the largest box of such a step: the change of any patch's requested
             phi (or clamp edge over CLAMP_UNIT_MM); halved down to an eighth of it when no step
             lowers the max, doubled back when a step gives over 3/4 of the modelled decrease.
+        family_trials: fold the open loop once with each other lookup family first and
+            start from the closest (False: keep the open loop's families).
         trial_tol: the solves' gradient tolerance for the trial folds. 1e-4 moves a fold's
             distances by under 0.01 mm and its caliper phi by under 0.0003 against 1e-6 and
             takes the gentle bowl's loop 123 -> 80 s; the fold the loop keeps, the open-loop
@@ -134,6 +136,7 @@ class OptimizeSettings:
     hessian_every: int = HESSIAN_AUTO
     distance_steps: int = 12
     distance_trust: float = 0.02
+    family_trials: bool = True
     trial_tol: float = 1e-4
     tol: float = 1e-6
     coverage: Coverage = "area"
@@ -431,7 +434,11 @@ def optimize(
     # with each other family first where it covers, and start from the closest (by rms)
     tried: list[dict[str, Any]] = [{"family": None, **_distance_json(current)}]
     start: tuple[str | None, FoldEval, Array] = (None, current, residual)
-    others = alternative_families(calibration, patches) if current.distance.max_mm > tol else []
+    others = (
+        alternative_families(calibration, patches)
+        if settings.family_trials and current.distance.max_mm > tol
+        else []
+    )
     for label in others:  # (an open loop within the tolerance stops at once)
         prefer = label
         alt, alt_residual = evaluate(psi, None, family=label)

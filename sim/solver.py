@@ -25,7 +25,9 @@ it is also the fallback when a quasi-Newton direction fails.
 
 ``hessian_every`` replaces L^-1 as H0 by a Newton-type inverse that knows the rotations: the
 two-level one of :mod:`shrinkfold.sim.coarse` (the projected Hessian on a 2 mm coarse space plus
-L^-1; the default of the builds) or the full projected Hessian of :mod:`shrinkfold.sim.hessian`.
+diag(L)^-1; the default of the builds) or the full projected Hessian of
+:mod:`shrinkfold.sim.hessian`. L is then factorised only if a step falls back to the
+local/global direction.
 """
 
 from __future__ import annotations
@@ -351,11 +353,30 @@ class ShapeMatchingSolver:
         # arrays are its CSR arrays, and the transpose shares them (no second copy of L)
         self._L_products = self.L.T
         self.pin_position = mesh.vertices[self.pins].copy()
-        self.factor = _Factor(self.L, mode=FINE_FACTOR_MODE)
+        #: (n,) 1 / diag L: the fine level of the two-level H0 (:meth:`two_level_inverse`)
+        self.diagonal_inverse: Array = 1.0 / np.asarray(self.L.diagonal())
+        self._factor: _Factor | None = None
         self._hessian: HessianAssembler | None = None
         self._hessian_factor: _Factor | None = None
         self._coarse: CoarseSpace | None = None
         self.timings: dict[str, float] = {"factor": time.perf_counter() - t0}
+
+    @property
+    def factor(self) -> _Factor:
+        """L's Cholesky factor, made on first use: the local/global step, H0 = L^-1 and
+        Anderson need it; the two-level H0 of the builds does not (its fine level is diag L),
+        and a solve that never falls back to the local/global step never pays for it (100 mm
+        benchmark film: 5 s and 190 MB)."""
+        if self._factor is None:
+            t0 = time.perf_counter()
+            self._factor = _Factor(self.L, mode=FINE_FACTOR_MODE)
+            self.timings["factor"] += time.perf_counter() - t0
+        return self._factor
+
+    @property
+    def factor_backend(self) -> str:
+        """The backend of L's factor, or ``"none"`` while no step has needed it."""
+        return self._factor.backend if self._factor is not None else "none"
 
     def retarget(self, model: Model) -> None:
         """Swap in a model with new targets (same mesh and weights): the factor is reused."""
@@ -518,8 +539,12 @@ class ShapeMatchingSolver:
         return apply
 
     def two_level_inverse(self, positions: Array) -> Callable[[Array], Array]:
-        """Apply the two-level H0^-1 = L^-1 + P H_c^-1 P^T at ``positions`` to (n, 3) arrays
-        (:mod:`shrinkfold.sim.coarse`; the coarse space is made once per solver)."""
+        """Apply the two-level H0^-1 = D^-1 + P H_c^-1 P^T at ``positions`` to (n, 3) arrays,
+        D = diag L (:mod:`shrinkfold.sim.coarse`; the coarse space is made once per solver).
+
+        The coarse level does the work: with L^-1 as the fine level (one CHOLMOD solve per
+        step) the benchmark film took 177 / 645 / 1035 steps at 20 / 50 / 100 mm, with D^-1
+        181 / 657 / 989, at 25 against 52 ms per step at 50 mm and no factor of L."""
         mesh = self.model.mesh
         if self._coarse is None:
             ratio = max(1, round(COARSE_CELL_MM / mesh.element_mm))
@@ -537,7 +562,12 @@ class ShapeMatchingSolver:
         # factor each time: it is small, and CHOLMOD's in-place refactorisation of this
         # pattern reported a positive definite H_c as indefinite.
         Hc = (Hc + 1e-9 * float(Hc.diagonal().mean()) * sp.identity(Hc.shape[0])).tocsc()
-        return two_level_inverse(self._coarse, _Factor(Hc), self.factor, positions)
+        dinv = self.diagonal_inverse[:, None]
+
+        def fine(q: Array) -> Array:
+            return q * dinv
+
+        return two_level_inverse(self._coarse, _Factor(Hc), fine, positions)
 
     # -- iteration -------------------------------------------------------------------------
 
@@ -716,7 +746,8 @@ class ShapeMatchingSolver:
         ):
             hessian_every = 0
         newton_inverse = self.two_level_inverse if newton == "two-level" else self.hessian_inverse
-        inverse: Callable[[Array], Array] = self.factor
+        # a Newton-type H0 is made at the first step; L is factorised here only if L^-1 is H0
+        inverse: Callable[[Array], Array] | None = None if hessian_every else self.factor
         since_hessian = 0
         two_level_cost = (
             TWO_LEVEL_REFRESH_EVALUATIONS if refresh_evaluations is None else refresh_evaluations
@@ -748,7 +779,7 @@ class ShapeMatchingSolver:
         while not converged and it < max_iterations:
             t_step = time.perf_counter()
             if hessian_every and (
-                it == 0
+                inverse is None
                 or (hessian_every > 0 and since_hessian >= hessian_every)
                 or (
                     hessian_every == HESSIAN_AUTO
@@ -769,6 +800,7 @@ class ShapeMatchingSolver:
                 alphas.append(a)
             times["accel"] += time.perf_counter() - t
             t = time.perf_counter()
+            assert inverse is not None  # made above when hessian_every
             d = np.ascontiguousarray(inverse(q))
             times["global"] += time.perf_counter() - t
             t = time.perf_counter()

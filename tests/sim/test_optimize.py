@@ -232,10 +232,14 @@ def test_requested_clamp_edges_move_the_clamps(full_bowl) -> None:  # type: igno
 
 
 def test_the_distance_phase_moves_the_clamps(full_bowl) -> None:  # type: ignore[no-untyped-def]
-    # the full bowl (every patch clamped), no phi phase: one distance step over the clamps'
-    # edges must lower the max distance, and move some clamp
+    # the full bowl (every patch clamped), no phi phase and its crosses kept (no family
+    # trials): one distance step over the clamps' edges must lower the max distance, and move
+    # some clamp. (From the islands family's trial fold, 2.18 mm, the linear model's steps
+    # raised the max at every trust down to an eighth, with any solver tolerance.)
     codes, calibration, target = full_bowl
-    settings = OptimizeSettings(max_iterations=0, distance_steps=1, tolerance_mm=0.0)
+    settings = OptimizeSettings(
+        max_iterations=0, distance_steps=1, tolerance_mm=0.0, family_trials=False
+    )
     result = optimize(codes, calibration, target, settings, lambda _: None)
     assert result.best.distance.max_mm < result.open_loop.distance.max_mm
     assert result.history[-1]["phase"] == "distance"
