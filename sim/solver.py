@@ -259,8 +259,8 @@ def _is_stalled(energies: list[float], window: int) -> bool:
     return energies[-window - 1] - energies[-1] <= 1e-9 * max(energies[-1], 1e-300)
 
 
-#: CHOLMOD's mode for L, which is solved once or twice per step for hundreds of steps per
-#: factorisation: its simplicial solves are faster than the supernodal ones on a film's pattern
+#: CHOLMOD's mode for L where it is factorised (H0 = L^-1, Anderson, the local/global fallback),
+#: solved once or twice per step for hundreds of steps per factorisation: its simplicial solves are faster than the supernodal ones on a film's pattern
 #: (100 mm benchmark: 53 against 60 ms per solve, the whole solve 198 against 219 s), for a
 #: slower factorisation (5.4 against 2.8 s). The Hessians, refactorised often, keep CHOLMOD's
 #: own choice ("auto").
