@@ -71,7 +71,8 @@ def main() -> int:
         "--newton",
         choices=["two-level", "full"],
         default="two-level",
-        help="the Newton-type H0: the projected Hessian on 2 mm cells plus L^-1, or the full one",
+        help="the Newton-type H0: the projected Hessian on 2 mm cells plus diag(L)^-1, or the "
+        "full one",
     )
     parser.add_argument("--json", action="store_true")
     parser.add_argument(
@@ -84,7 +85,6 @@ def main() -> int:
     mesh = build_mesh(layout, args.element_mm, coverage="centre")  # CONTRACT benchmark rule
     model = build_model(mesh, material_from_calibration(cal))
     solver = ShapeMatchingSolver(model)
-    factor_s = solver.timings["factor"]
     method: dict[str, object] = {} if args.method is None else {"method": args.method}
     if args.progress > 0:
         every = args.progress
@@ -116,7 +116,8 @@ def main() -> int:
         "layers": len(np.unique(mesh.zeta[:, 0])),
         "vertices": mesh.n_vertices,
         "elements": mesh.n_elements,
-        "factor_s": round(factor_s, 3),
+        # set-up: L's assembly, and its factorisation where the method made one
+        "factor_s": round(solver.timings["factor"], 3),
         "ms_per_iter": round(1000 * (result.seconds / max(result.iterations, 1)), 2),
         "iterations": result.iterations,
         "converged": bool(result.converged),

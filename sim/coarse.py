@@ -1,9 +1,11 @@
-"""A two-level Newton-type preconditioner: the projected Hessian on a coarse space, L^-1 below it.
+"""A two-level Newton-type preconditioner: the projected Hessian on a coarse space, diag L below.
 
 Why: L-BFGS with H0 = L^-1 needs ~1000 steps on a film (L freezes the rotations, so it is far
 stiffer than E in bending), and the full projected Hessian (:mod:`shrinkfold.sim.hessian`) cuts
 that fivefold but its 3n x 3n factor costs more than the steps it saves beyond ~40k elements.
-Bending is smooth, so it lives on a coarse space; what is left is local and L^-1 handles it.
+Bending is smooth, so it lives on a coarse space; what is left is local, and diag(L)^-1 handles
+it as well as L^-1 did (the benchmark film: 181 / 657 / 989 steps at 20 / 50 / 100 mm against
+177 / 645 / 1035, with no factor of L).
 
 Coarse space: a grid of nodes every ``ratio`` element columns; each node carries a small rigid
 motion (translation t and rotation w, 6 dofs) of the film around it, blended by the nodes'
@@ -17,8 +19,8 @@ H_c = P^T H P is assembled element by element (P_e^T H_e P_e, H_e = w (M (x) I_3
 B the projected twist factors and M the warp-weighted centring of sim/solver.py, whose b b^T
 part joins B), summed per coarse cell, and factorised (6 dofs per node: 16k
 dofs for a 100 mm film at 2 mm, against 360k for the full Hessian). The preconditioner is the
-additive two-level one, H0^-1 = L^-1 + P H_c^-1 P^T: symmetric positive definite, one fine
-CHOLMOD solve plus two sparse products with the hats and a small coarse solve per step.
+additive two-level one, H0^-1 = D^-1 + P H_c^-1 P^T, D = diag L: symmetric positive definite,
+a scaling plus two sparse products with the hats and a small coarse solve per step.
 """
 
 from __future__ import annotations

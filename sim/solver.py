@@ -6,8 +6,8 @@ V'_i is element i's target shape rotated onto it (the projection), plus the in-p
 of :mod:`shrinkfold.sim.area` when the model has a Poisson's ratio (a projection too, so
 everything below holds for it). Local step: the best-fit rotation of every element at once
 (batched polar iteration). Global step: one sparse SPD solve with the matrix
-L = sum_i w_i S_i^T M S_i (+ the area term's w_a Q Q^T), factorised once (CHOLMOD with a
-fill-reducing ordering, scipy's SuperLU as the fallback).
+L = sum_i w_i S_i^T M S_i (+ the area term's w_a Q Q^T), factorised once where a method needs
+it (CHOLMOD with a fill-reducing ordering, scipy's SuperLU as the fallback).
 
 Plain local/global iteration barely folds a thin film (bending is the softest mode), so Anderson
 acceleration of the fixed-point map x -> global(local(x)) was the core; a step is accepted only if
@@ -49,8 +49,8 @@ from shrinkfold.sim.model import AreaTerm, Model
 Array = NDArray[np.float64]
 
 Method = Literal["anderson", "lbfgs"]
-#: L-BFGS's Newton-type H0: the projected Hessian on a coarse space plus L^-1 (two-level), or
-#: the full projected Hessian.
+#: L-BFGS's Newton-type H0: the projected Hessian on a coarse space plus diag(L)^-1
+#: (two-level), or the full projected Hessian.
 Newton = Literal["two-level", "full"]
 
 #: Armijo sufficient-decrease constant and the most halvings of the step per iteration.
@@ -218,17 +218,18 @@ def assemble_vertex_matrix(
     """
     m = len(hexes)
     index = np.int32 if n_vertices < 2**31 else np.int64
-    total: sp.csc_matrix | None = None
+    parts: list[sp.csc_matrix] = []
     for lo in range(0, max(m, 1), chunk):
         block = slice(lo, min(m, lo + chunk))
         h = hexes[block].astype(index)
         rows = np.repeat(h, 8, axis=1).reshape(-1)
         cols = np.tile(h, (1, 8)).reshape(-1)
         vals = element_blocks(block).reshape(-1)
-        part = sp.csc_matrix((vals, (rows, cols)), shape=(n_vertices, n_vertices))
-        total = part if total is None else total + part
-    assert total is not None
-    return total
+        parts.append(sp.csc_matrix((vals, (rows, cols)), shape=(n_vertices, n_vertices)))
+    while len(parts) > 1:  # summed pairwise: each entry is copied log2(chunks) times, not chunks
+        pairs = [a + b for a, b in zip(parts[0::2], parts[1::2], strict=False)]
+        parts = pairs + ([parts[-1]] if len(parts) % 2 else [])
+    return parts[0]
 
 
 def piece_pins(L: sp.spmatrix, rest: Array) -> NDArray[np.int64]:
@@ -259,9 +260,10 @@ def _is_stalled(energies: list[float], window: int) -> bool:
     return energies[-window - 1] - energies[-1] <= 1e-9 * max(energies[-1], 1e-300)
 
 
-#: CHOLMOD's mode for L where it is factorised (H0 = L^-1, Anderson, the local/global fallback),
-#: solved once or twice per step for hundreds of steps per factorisation: its simplicial solves are faster than the supernodal ones on a film's pattern
-#: (100 mm benchmark: 53 against 60 ms per solve, the whole solve 198 against 219 s), for a
+#: CHOLMOD's mode for L where it is factorised (H0 = L^-1, Anderson, the local/global
+#: fallback), solved once or twice per step for hundreds of steps per factorisation: its
+#: simplicial solves are faster than the supernodal ones on a film's pattern (100 mm
+#: benchmark: 53 against 60 ms per solve, the whole solve 198 against 219 s), for a
 #: slower factorisation (5.4 against 2.8 s). The Hessians, refactorised often, keep CHOLMOD's
 #: own choice ("auto").
 FINE_FACTOR_MODE = "simplicial"
@@ -305,7 +307,8 @@ class _Factor:
 
 
 class ShapeMatchingSolver:
-    """Validates and prefactors once (``__init__``); :meth:`solve` runs from any state.
+    """Validates and assembles L once (``__init__``; its factor is made on first use, see
+    :attr:`factor`); :meth:`solve` runs from any state.
 
     Args:
         model: targets and weights.
@@ -354,7 +357,13 @@ class ShapeMatchingSolver:
         self._L_products = self.L.T
         self.pin_position = mesh.vertices[self.pins].copy()
         #: (n,) 1 / diag L: the fine level of the two-level H0 (:meth:`two_level_inverse`)
-        self.diagonal_inverse: Array = 1.0 / np.asarray(self.L.diagonal())
+        diagonal = np.asarray(self.L.diagonal())
+        if not np.all(diagonal > 0.0):  # what L's factorisation here used to catch
+            bad = int(np.flatnonzero(~(diagonal > 0.0))[0])
+            raise ValueError(
+                f"L is not positive definite: diagonal entry {bad} is {diagonal[bad]:g}"
+            )
+        self.diagonal_inverse: Array = 1.0 / diagonal
         self._factor: _Factor | None = None
         self._hessian: HessianAssembler | None = None
         self._hessian_factor: _Factor | None = None
@@ -629,6 +638,7 @@ class ShapeMatchingSolver:
             )
         if method != "anderson":
             raise ValueError(f"unknown method {method!r}")
+        _ = self.factor  # made before the clock starts: set-up (timings["factor"])
         t_start = time.perf_counter()
         times = {"local": 0.0, "global": 0.0, "accel": 0.0, "hessian": 0.0}
         x = state.positions.astype(np.float64).copy()
@@ -705,7 +715,8 @@ class ShapeMatchingSolver:
         t_start: float,
         times: dict[str, float],
     ) -> SolveResult:
-        """The SolveResult of either method, with the one-off factorisation time added."""
+        """The SolveResult of either method, with the solver's one-off set-up time added (L's
+        assembly, and its factorisation if any solve has needed it)."""
         return SolveResult(
             state=State(positions=x, rotations=R),
             iterations=iterations,
@@ -736,9 +747,6 @@ class ShapeMatchingSolver:
         the first direction -L^-1 G = L^-1 b - x is the local/global step. Every accepted step
         satisfies Armijo's condition, so the recorded energy never rises.
         """
-        t_start = time.perf_counter()
-        times = {"local": 0.0, "global": 0.0, "accel": 0.0, "hessian": 0.0}
-        x = state.positions.astype(np.float64).copy()
         if (
             newton == "full"
             and hessian_every == HESSIAN_AUTO
@@ -746,8 +754,12 @@ class ShapeMatchingSolver:
         ):
             hessian_every = 0
         newton_inverse = self.two_level_inverse if newton == "two-level" else self.hessian_inverse
-        # a Newton-type H0 is made at the first step; L is factorised here only if L^-1 is H0
+        # a Newton-type H0 is made at the first step; L is factorised here (before the clock
+        # starts: it is set-up, timings["factor"]) only if L^-1 is H0
         inverse: Callable[[Array], Array] | None = None if hessian_every else self.factor
+        t_start = time.perf_counter()
+        times = {"local": 0.0, "global": 0.0, "accel": 0.0, "hessian": 0.0}
+        x = state.positions.astype(np.float64).copy()
         since_hessian = 0
         two_level_cost = (
             TWO_LEVEL_REFRESH_EVALUATIONS if refresh_evaluations is None else refresh_evaluations
@@ -818,8 +830,9 @@ class ShapeMatchingSolver:
                     S.clear()
                     Y.clear()
                     rho.clear()
+                    factor = self.factor  # a first fallback factorises L: set-up, not "global"
                     t = time.perf_counter()
-                    d = -np.ascontiguousarray(self.factor(G))
+                    d = -np.ascontiguousarray(factor(G))
                     times["global"] += time.perf_counter() - t
                     slope = 2.0 * _dot(G, d)
                     local_global = True
@@ -874,7 +887,7 @@ class ShapeMatchingSolver:
 
 
 def solve_model(model: Model, positions: Array | None = None, **kwargs: Any) -> SolveResult:
-    """One-shot: factor and solve ``model`` from ``positions`` (default the rest mesh)."""
+    """One-shot: set up and solve ``model`` from ``positions`` (default the rest mesh)."""
     solver = ShapeMatchingSolver(model)
     start = model.mesh.vertices if positions is None else positions
     return solver.solve(State(positions=start), **kwargs)

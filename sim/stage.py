@@ -60,7 +60,8 @@ if TYPE_CHECKING:  # metrics imports this module (align_rigid)
 Array = NDArray[np.float64]
 Progress = Callable[[str], None]
 
-#: Bytes per element the solver needs (targets, rotations, factor fill), measured on the bench.
+#: Bytes per element the solver needs (targets, rotations, L's factor fill, which only its
+#: local/global fallback and H0 = L^-1 still make), measured on the bench.
 BYTES_PER_ELEMENT = 6000
 #: What the full projected Hessian's factor adds (3n x 3n with 3 x 3 blocks), measured on the
 #: 50 mm benchmark film (23k elements, 900 MB peak).

@@ -104,6 +104,8 @@ def test_newton_preconditioned_lbfgs_reaches_the_same_fold_in_fewer_steps(kind: 
     mesh = build_mesh(layout_from_codes(coupon(1.0, size=10.0)), 0.5)
     solver = ShapeMatchingSolver(build_model(mesh, MATERIAL))
     plain = solver.solve(State(mesh.vertices), max_iterations=3000, tol=1e-7)
+    assert solver.factor_backend != "none"  # H0 = L^-1 factorised L
+    solver = ShapeMatchingSolver(build_model(mesh, MATERIAL))
     newton = solver.solve(
         State(mesh.vertices),
         max_iterations=3000,
@@ -118,6 +120,8 @@ def test_newton_preconditioned_lbfgs_reaches_the_same_fold_in_fewer_steps(kind: 
     assert np.all(np.diff(newton.energy) <= 1e-12 * newton.energy[0])  # energy never rises
     assert np.abs(newton.state.positions - plain.state.positions).max() < 1e-4
     assert newton.timings["hessian"] > 0.0
+    if kind == "two-level":  # its fine level is diag(L): no factor of L was needed
+        assert solver.factor_backend == "none"
     assert newton.energy[-1] == pytest.approx(plain.energy[-1], rel=1e-8)
 
 

@@ -241,6 +241,8 @@ def test_the_distance_phase_moves_the_clamps(full_bowl) -> None:  # type: ignore
         max_iterations=0, distance_steps=1, tolerance_mm=0.0, family_trials=False
     )
     result = optimize(codes, calibration, target, settings, lambda _: None)
+    assert [t["family"] for t in result.families_tried] == [None]  # no other family folded
+    assert result.best.family is None
     assert result.best.distance.max_mm < result.open_loop.distance.max_mm
     assert result.history[-1]["phase"] == "distance"
     # the fold kept was made with requested clamp edges other than the mapper's, and its
@@ -256,7 +258,6 @@ def test_the_distance_phase_moves_the_clamps(full_bowl) -> None:  # type: ignore
     assert result.best.psi is not None
     assert result.best.psi == pytest.approx([p.phi for p in tunable(codes)])
     # and the kept codes are the ones its record says: its family first, its phi, its clamps
-    # (the family trials' fold may be kept, whose family need not be the phi phase's)
     psi = dict(zip([p.key for p in tunable(codes)], result.best.psi.tolist(), strict=True))
     edges = dict(zip([p.key for p in clamped], result.best.clamps.tolist(), strict=True))
     again = codes_for(codes, calibration, psi, result.best.family, edges)
