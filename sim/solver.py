@@ -358,10 +358,10 @@ class ShapeMatchingSolver:
         self.pin_position = mesh.vertices[self.pins].copy()
         #: (n,) 1 / diag L: the fine level of the two-level H0 (:meth:`two_level_inverse`)
         diagonal = np.asarray(self.L.diagonal())
-        if not np.all(diagonal > 0.0):  # what L's factorisation here used to catch
-            bad = int(np.flatnonzero(~(diagonal > 0.0))[0])
+        bad = np.flatnonzero(~(diagonal > 0.0))  # what L's factorisation here used to catch
+        if bad.size:
             raise ValueError(
-                f"L is not positive definite: diagonal entry {bad} is {diagonal[bad]:g}"
+                f"L is not positive definite: diagonal entry {bad[0]} is {diagonal[bad[0]]:g}"
             )
         self.diagonal_inverse: Array = 1.0 / diagonal
         self._factor: _Factor | None = None
