@@ -74,12 +74,11 @@ class CoarseSpace:
         self.hexes = hexes
         m = len(hexes)
         cell = columns // ratio  # (m, 2)
-        # in-plane position of every corner within its element's cell, in cell units
-        frac = (columns[:, None, :] + CORNER_OFFSETS[None] - ratio * cell[:, None, :]) / ratio
-        fx, fy = frac[..., 0], frac[..., 1]
-        self.corner_weights = np.stack(
-            [(1 - fx) * (1 - fy), fx * (1 - fy), fx * fy, (1 - fx) * fy], axis=-1
-        )  # (m, 8, 4)
+        # the hats at an element's corners depend only on its column within its cell (ratio^2
+        # cases): a small table, and no (m, 8, 2) temporaries
+        offset = columns - ratio * cell  # (m, 2) the element's column within its cell
+        table = _hat_table(ratio)  # (ratio, ratio, 8, 4)
+        self.corner_weights = table[offset[:, 0], offset[:, 1]]  # (m, 8, 4)
         width = int(cell[:, 0].max()) + 2
         node_key = (cell[:, None, 1] + NODE_OFFSETS[None, :, 1]) * width + (
             cell[:, None, 0] + NODE_OFFSETS[None, :, 0]
@@ -87,17 +86,7 @@ class CoarseSpace:
         used, node = np.unique(node_key.reshape(-1), return_inverse=True)
         self.element_nodes = node.reshape(m, 4)
         self.n_nodes = len(used)
-        # the hats per vertex, from the first element corner that holds it (all agree)
-        corner_vertex = hexes.reshape(-1)
-        vertex, first = np.unique(corner_vertex, return_index=True)
-        e, a = np.divmod(first, 8)
-        rows = np.repeat(vertex, 4)  # a vertex no hex holds (none in build_mesh) gets no hat
-        cols = self.element_nodes[e].reshape(-1)
-        vals = self.corner_weights[e, a].reshape(-1)
-        keep = vals > 0.0
-        self.phi = sp.csr_matrix(
-            (vals[keep], (rows[keep], cols[keep])), shape=(n_vertices, self.n_nodes)
-        )
+        self.phi = _vertex_hats(hexes, self.element_nodes, self.corner_weights, n_vertices)
         self.phi_t = self.phi.T.tocsr()
         self.mass = np.asarray(self.phi.sum(axis=0)).ravel()
         # the elements of each cell, padded to the fullest cell (pads index element m, weight
@@ -114,16 +103,8 @@ class CoarseSpace:
         self.cell_elements[self.cell_of, rank] = self.order
         first_element = np.searchsorted(self.cell_of, np.arange(self.n_cells))
         cell_nodes = self.element_nodes[self.order[first_element]]  # (cells, 4)
-        dofs = (6 * cell_nodes[:, :, None] + np.arange(6)[None, None, :]).reshape(-1, 24)
-        r = np.repeat(dofs, 24, axis=1).reshape(-1)
-        c = np.tile(dofs, (1, 24)).reshape(-1)
+        self._indices, self._indptr, self._slot = _node_block_pattern(cell_nodes, self.n_nodes)
         size = 6 * self.n_nodes
-        pattern = sp.csc_matrix((np.ones(len(r)), (r, c)), shape=(size, size))
-        pattern.sort_indices()
-        keys = np.repeat(np.arange(size), np.diff(pattern.indptr)).astype(np.int64) * size
-        keys += pattern.indices
-        self._slot = np.searchsorted(keys, c.astype(np.int64) * size + r)
-        self._indices, self._indptr = pattern.indices, pattern.indptr
         self.size = size
 
     # -- the prolongation P (3n x 6 nc), matrix-free -------------------------------------------
@@ -289,6 +270,81 @@ class CoarseSpace:
         Pp = sp.csr_matrix(rows.reshape(-1, self.size))
         H = H + pin_weight * (Pp.T @ Pp)
         return sp.csc_matrix(H)
+
+
+def _vertex_hats(
+    hexes: NDArray[np.int64], element_nodes: NDArray[np.int64], corner_weights: Array,
+    n_vertices: int,
+) -> sp.csr_matrix:  # fmt: skip
+    """(n, nodes) every vertex's hats, from the first element corner that holds it (all agree;
+    a vertex no hex holds, none in build_mesh, gets none)."""
+    vertex, first = np.unique(hexes.reshape(-1), return_index=True)
+    e, a = np.divmod(first, 8)
+    vals = corner_weights[e, a].reshape(-1)
+    keep = vals > 0.0
+    rows = np.repeat(vertex, 4)[keep]
+    cols = element_nodes[e].reshape(-1)[keep]
+    n_nodes = int(element_nodes.max()) + 1
+    return sp.csr_matrix((vals[keep], (rows, cols)), shape=(n_vertices, n_nodes))
+
+
+def _hat_table(ratio: int) -> Array:
+    """(ratio, ratio, 8, 4) the bilinear hats of a cell's four nodes (NODE_OFFSETS order) at the
+    eight corners of the element in column (i, j) of the cell."""
+    i = np.arange(ratio)[:, None, None]
+    j = np.arange(ratio)[None, :, None]
+    fx = (i + CORNER_OFFSETS[None, None, :, 0]) / ratio  # (ratio, 1, 8)
+    fy = (j + CORNER_OFFSETS[None, None, :, 1]) / ratio  # (1, ratio, 8)
+    fx, fy = np.broadcast_arrays(fx, fy)
+    return np.stack([(1 - fx) * (1 - fy), fx * (1 - fy), fx * fy, (1 - fx) * fy], axis=-1)
+
+
+def _node_block_pattern(
+    cell_nodes: NDArray[np.int64], n_nodes: int
+) -> tuple[NDArray[np.int32], NDArray[np.int32], NDArray[np.int64]]:
+    """The CSC pattern of H_c (6 dofs per node) and where each cell's (24, 24) block goes.
+
+    Made from the node pairs that share a cell (16 per cell) rather than from the blocks'
+    24^2 entries per cell: at 100 mm the COO of those entries and its conversion peaked at
+    ~90 MB of transient arrays, all kept by the heap.
+
+    Args:
+        cell_nodes: (cells, 4) each cell's nodes.
+        n_nodes: number of nodes.
+
+    Returns:
+        (indices, indptr) of the CSC pattern (rows sorted in every column) and the slot of
+        every cell block entry (cells * 24 * 24,), row-major in (24, 24), row 6 k + d and
+        column 6 l + e for the cell's nodes k, l and dofs d, e.
+    """
+    cells = len(cell_nodes)
+    # block (k, l) of a cell is the node pair (column node l, row node k)
+    keys = cell_nodes[:, None, :] * n_nodes + cell_nodes[:, :, None]  # (cells, k, l)
+    pairs, pair_of = np.unique(keys.reshape(-1), return_inverse=True)
+    col_node, row_node = np.divmod(pairs, n_nodes)
+    degree = np.bincount(col_node, minlength=n_nodes)  # row nodes per column node
+    first = np.concatenate([[0], np.cumsum(degree)[:-1]])  # the column node's first pair
+    rank = np.arange(len(pairs)) - first[col_node]
+    # column 6 J + e holds the rows 6 I + d of node J's pairs (I, J), in their sorted order
+    col_start = 36 * first[:, None] + 6 * degree[:, None] * np.arange(6)[None, :]  # (nodes, 6)
+    indptr = np.append(col_start.reshape(-1), 36 * len(pairs)).astype(np.int32)
+    dof = np.arange(6)
+    # entry (pair, e, d): column 6 J + e, row 6 I + d
+    pair_entry = col_start[col_node][:, :, None] + (6 * rank)[:, None, None] + dof[None, None, :]
+    indices = np.empty(36 * len(pairs), dtype=np.int32)
+    indices[pair_entry.reshape(-1)] = np.broadcast_to(
+        (6 * row_node)[:, None, None] + dof[None, None, :], pair_entry.shape
+    ).reshape(-1)
+    # slot of (cell, k, d, l, e) = col_start[node l, e] + 6 rank(pair(k, l)) + d, summed in
+    # place: one (cells, 24, 24) index array
+    slot = np.empty((cells, 4, 6, 4, 6), dtype=np.int64)
+    np.add(
+        col_start[cell_nodes][:, None, None, :, :],
+        (6 * rank[pair_of.reshape(cells, 4, 4)])[:, :, None, :, None],
+        out=slot,
+    )
+    slot += dof[None, None, :, None, None]
+    return indices, indptr, slot.reshape(-1)
 
 
 def _warp_columns() -> Array:
