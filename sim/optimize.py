@@ -588,7 +588,12 @@ def optimize(
                 history.append(_record(len(history), chosen, trust, started, "distance"))
                 trust = next_trust(trust, gain, smallest, settings.distance_trust)
                 break
-            # the same linearisation, a smaller box: the programme gives a different step
+            # the trial fold corrects the linearisation along the step it took, then a smaller
+            # box: the sensitivities are the smooth model's, and the re-fold's sampled resin
+            # fills answer a clamp's edge in steps ("a staircase", docs/inverse-design.md)
+            made = trial_distances(candidate, target, len(d))
+            if made is not None:
+                J = broyden_update(J, d, trial - base_v, made)
             trust /= 2
         if not improved:
             reason = "no distance step lowers the max distance"
@@ -751,6 +756,37 @@ def distance_jacobian(
     dweights += list(extra)
     dx = np.einsum("ij,pkj->pki", R, fold_sensitivities(ev.solver, ev.positions, dweights)[:, used])
     return distance_rates(aligned, tris, dx, target)
+
+
+def broyden_update(J: Array, d: Array, step: Array, made: Array) -> Array:
+    """``J`` (k, n) corrected so that ``d + J step`` gives the distances ``made`` (k,) that a
+    fold made with ``step`` (n,): the Broyden rank-one update, which leaves J unchanged across
+    the step (``J`` itself for a zero step)."""
+    size = float(step @ step)
+    if size < 1e-16:
+        return J
+    return J + np.outer(made - d - J @ step, step) / size
+
+
+def trial_distances(
+    trial: FoldEval, target: tuple[Array, NDArray[np.int64]], k: int
+) -> Array | None:
+    """The (k,) distances of :func:`two_sided_distances` of a ``trial`` fold, None when its
+    surface has other vertices than the k - len(target) of the fold it is compared with."""
+    used, tris = mid_surface(trial.mesh)
+    if k != len(used) + len(target[0]):
+        return None
+    return two_sided_distances(trial.distance.aligned, tris, target)
+
+
+def two_sided_distances(
+    aligned: Array, tris: NDArray[np.int64], target: tuple[Array, NDArray[np.int64]]
+) -> Array:
+    """(k,) mm: every vertex of the aligned fold surface to the target, then every target
+    vertex to the fold (the d of :func:`distance_rates`)."""
+    _, d_fold = closest_points(target[0], target[1], aligned)
+    _, d_target = closest_points(aligned, tris, target[0])
+    return np.concatenate([d_fold, d_target])
 
 
 def distance_rates(

@@ -303,6 +303,25 @@ def test_minimax_step_leaves_an_idle_variable_at_rest() -> None:
     assert predicted == pytest.approx(1.0 - 0.4 / 3, abs=1e-7)
 
 
+@hypothesis.settings(max_examples=40, deadline=None)
+@hypothesis.given(st.integers(0, 10_000), st.integers(1, 5), st.integers(1, 30))
+def test_broyden_update_fits_the_trial_and_keeps_the_rest(seed: int, n: int, k: int) -> None:
+    # after the update the linear model gives the trial's distances at its step, and moves
+    # along any direction across the step exactly as before
+    from shrinkfold.sim.optimize import broyden_update
+
+    rng = np.random.default_rng(seed)
+    d, made = rng.uniform(0.0, 2.0, k), rng.uniform(0.0, 2.0, k)
+    J, step = rng.normal(0.0, 10.0, (k, n)), rng.normal(0.0, 0.02, n)
+    hypothesis.assume(float(step @ step) > 1e-10)
+    updated = broyden_update(J, d, step, made)
+    assert np.allclose(d + updated @ step, made, atol=1e-9)
+    across = rng.normal(size=n)
+    across -= (across @ step) / (step @ step) * step
+    assert np.allclose(updated @ across, J @ across, atol=1e-9)
+    assert broyden_update(J, d, np.zeros(n), made) is J
+
+
 @pytest.mark.parametrize(
     ("trust", "gain", "expected"),
     [
