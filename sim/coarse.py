@@ -75,10 +75,13 @@ class CoarseSpace:
         m = len(hexes)
         cell = columns // ratio  # (m, 2)
         # the hats at an element's corners depend only on its column within its cell (ratio^2
-        # cases): a small table, and no (m, 8, 2) temporaries
+        # cases): a table of them and each element's row in it, not (m, 8, 4) hats (24 MB at
+        # 100 mm)
         offset = columns - ratio * cell  # (m, 2) the element's column within its cell
-        table = _hat_table(ratio)  # (ratio, ratio, 8, 4)
-        self.corner_weights = table[offset[:, 0], offset[:, 1]]  # (m, 8, 4)
+        #: (ratio^2, 8, 4) the hats of a cell's nodes at the corners of its elements
+        self.hat_table = _hat_table(ratio).reshape(ratio * ratio, 8, 4)
+        #: (m,) each element's row of :attr:`hat_table`
+        self.hat_row = (offset[:, 0] * ratio + offset[:, 1]).astype(np.int64)
         width = int(cell[:, 0].max()) + 2
         node_key = (cell[:, None, 1] + NODE_OFFSETS[None, :, 1]) * width + (
             cell[:, None, 0] + NODE_OFFSETS[None, :, 0]
@@ -86,7 +89,7 @@ class CoarseSpace:
         used, node = np.unique(node_key.reshape(-1), return_inverse=True)
         self.element_nodes = node.reshape(m, 4)
         self.n_nodes = len(used)
-        self.phi = _vertex_hats(hexes, self.element_nodes, self.corner_weights, n_vertices)
+        self.phi = _vertex_hats(hexes, self.element_nodes, self.corner_weights(), n_vertices)
         self.phi_t = self.phi.T.tocsr()
         self.mass = np.asarray(self.phi.sum(axis=0)).ravel()
         # the elements of each cell, padded to the fullest cell (pads index element m, weight
@@ -106,6 +109,10 @@ class CoarseSpace:
         self._indices, self._indptr, self._slot = _node_block_pattern(cell_nodes, self.n_nodes)
         size = 6 * self.n_nodes
         self.size = size
+
+    def corner_weights(self, elements: slice | NDArray[np.int64] = slice(None)) -> Array:
+        """(k, 8, 4) the hats of the cell's four nodes at the eight corners of ``elements``."""
+        return np.asarray(self.hat_table[self.hat_row[elements]])
 
     # -- the prolongation P (3n x 6 nc), matrix-free -------------------------------------------
 
@@ -133,7 +140,7 @@ class CoarseSpace:
     ) -> Array:
         """(k, 8, 3, 4, 3) the rotation columns of P_e: S[a, i, k, j] = phi_ak (-[r_ak]x)_ij,
         r_ak = corner a's position (``corners`` (k, 8, 3), mm) - node k's centre."""
-        phi = self.corner_weights[elements]  # (k, 8, 4)
+        phi = self.corner_weights(elements)  # (k, 8, 4)
         r = corners[:, :, None, :] - centres[self.element_nodes[elements]][:, None, :, :]
         S = np.zeros((len(elements), 8, 3, 4, 3))
         # w x r = -[r]x w: row i, column j
@@ -162,7 +169,7 @@ class CoarseSpace:
         corners = positions[self.hexes[elements]]  # (k, 8, 3)
         live = real.reshape(-1)
         root_w = np.sqrt(np.where(live, weights[elements], 0.0))
-        phi = self.corner_weights[elements]
+        phi = self.corner_weights(elements)
         S = self._rotation_columns(elements, corners, centres)
         centred = corners - corners.mean(axis=1, keepdims=True)
         B = twist_factors_numpy(centred, targets[elements]) * root_w[:, None, None]  # (k, 24, 3)
@@ -231,8 +238,8 @@ class CoarseSpace:
         warp = _warp_columns()
         return kernels.cell_blocks(
             self.cell_elements, self.hexes, positions, centres, self.element_nodes,
-            self.corner_weights, targets, np.sqrt(weights), warp, float(np.sqrt(warp_relief)),
-            area,
+            self.hat_table, self.hat_row, targets, np.sqrt(weights), warp,
+            float(np.sqrt(warp_relief)), area,
         )  # fmt: skip
 
     def assemble(
@@ -301,7 +308,7 @@ def _hat_table(ratio: int) -> Array:
 
 def _node_block_pattern(
     cell_nodes: NDArray[np.int64], n_nodes: int
-) -> tuple[NDArray[np.int32], NDArray[np.int32], NDArray[np.int64]]:
+) -> tuple[NDArray[np.int32], NDArray[np.int32], NDArray[np.int32]]:
     """The CSC pattern of H_c (6 dofs per node) and where each cell's (24, 24) block goes.
 
     Made from the node pairs that share a cell (16 per cell) rather than from the blocks'
@@ -337,7 +344,7 @@ def _node_block_pattern(
     ).reshape(-1)
     # slot of (cell, k, d, l, e) = col_start[node l, e] + 6 rank(pair(k, l)) + d, summed in
     # place: one (cells, 24, 24) index array
-    slot = np.empty((cells, 4, 6, 4, 6), dtype=np.int64)
+    slot = np.empty((cells, 4, 6, 4, 6), dtype=np.int32)
     np.add(
         col_start[cell_nodes][:, None, None, :, :],
         (6 * rank[pair_of.reshape(cells, 4, 4)])[:, :, None, :, None],

@@ -1,5 +1,5 @@
 """Compiled (numba) kernels of the solver: the local step, the scatter, the twist factors and
-the coarse Hessian's cell sums, each one pass over the elements.
+the coarse Hessian's cell sums, each one pass over the elements, and L's product.
 
 Why: the numpy local step (:meth:`ShapeMatchingSolver._evaluate_numpy`) makes some thirty
 passes over (block, 9)-sized temporaries per evaluation; at 100 mm (92k elements) that is
@@ -18,10 +18,14 @@ import os
 from typing import Any
 
 import numpy as np
+import scipy.sparse as sp
 from numpy.typing import NDArray
 from shrinkfold.sim.model import AreaTerm
 
 Array = NDArray[np.float64]
+#: one local step's results: rotations (m, 3, 3), energies (m,), weighted projections
+#: (m, 8, 3) and the flags (m,) of the elements to redo
+Evaluation = tuple[Array, Array, Array, NDArray[np.bool_]]
 
 
 def _threadsafe_layer() -> bool:
@@ -216,6 +220,25 @@ def _scatter(vectors: Array, hexes: NDArray[np.int64], out: Array) -> None:
             v = hexes[e, a]
             for i in range(3):
                 out[v, i] += vectors[e, a, i]
+
+
+def _csr_rows(
+    indptr: NDArray[np.int32], indices: NDArray[np.int32], data: Array, x: Array, out: Array
+) -> None:
+    """out[r] = sum over row r's entries p of data[p] x[indices[p]] (x, out (n, 3))."""
+    for row in numba.prange(len(indptr) - 1):
+        s0 = 0.0
+        s1 = 0.0
+        s2 = 0.0
+        for p in range(indptr[row], indptr[row + 1]):
+            j = indices[p]
+            v = data[p]
+            s0 += v * x[j, 0]
+            s1 += v * x[j, 1]
+            s2 += v * x[j, 2]
+        out[row, 0] = s0
+        out[row, 1] = s1
+        out[row, 2] = s2
 
 
 def _sym_eig3(A: Array, w: Array, V: Array) -> None:
@@ -425,7 +448,8 @@ def _cell_elements(
     positions: Array,
     centres: Array,
     element_nodes: NDArray[np.int64],
-    corner_weights: Array,
+    hat_table: Array,
+    hat_row: NDArray[np.int64],
     targets: Array,
     root_w: Array,
     warp: Array,
@@ -477,7 +501,7 @@ def _cell_elements(
                 mean /= 8.0
                 for a in range(8):
                     xc[a, i] = x[a, i] - mean
-            phi = corner_weights[e]
+            phi = hat_table[hat_row[e]]
             for k in range(4):
                 node = element_nodes[e, k]
                 mean_p = 0.0
@@ -621,6 +645,7 @@ if AVAILABLE:
     _scatter_kernel: Any = _serial(_scatter)
     _twist_kernel: Any = _parallel(_twist_elements)
     _cell_kernel: Any = _parallel(_cell_elements)
+    _csr_kernel: Any = _parallel(_csr_rows)
 
 
 def _area_arrays(area: AreaTerm | None) -> tuple[Array, Array, Array]:
@@ -639,23 +664,21 @@ def evaluate(
     warp_mode: Array,
     warp_relief: float,
     area: AreaTerm | None,
-) -> tuple[Array, Array, Array, NDArray[np.bool_]]:
+    out: Evaluation | None = None,
+) -> Evaluation:
     """The local step of every element at once.
 
     Args:
         positions: (n, 3) mm. hexes: (m, 8). targets: (m, 8, 3) centred targets, mm.
         weights: (m,). warp_mode: (8,) the hex's warp mode b. warp_relief: 1 - its weight.
         area: the model's AreaTerm (inplane (m, 8, 2), weights (m,), targets (m,)) or None.
+        out: arrays to write the results into (every entry is written), shaped as returned.
 
     Returns:
         R (m, 3, 3), per-element energy (m,) (pins not included), weighted (m, 8, 3) and the
         (m,) flags of the elements the caller must redo with the SVD.
     """
-    m = len(hexes)
-    R = np.empty((m, 3, 3))
-    weighted = np.empty((m, 8, 3))
-    energy = np.empty(m)
-    bad = np.zeros(m, dtype=np.bool_)
+    R, energy, weighted, bad = evaluation_arrays(len(hexes)) if out is None else out
     inplane, area_w, area_t = _area_arrays(area)
     _local_kernel(
         np.ascontiguousarray(positions), hexes, targets, weights, warp_mode, float(warp_relief),
@@ -664,10 +687,24 @@ def evaluate(
     return R, energy, weighted, bad
 
 
-def scatter(vectors: Array, hexes: NDArray[np.int64], n_vertices: int) -> Array:
-    """(n, 3): the corner vectors (m, 8, 3) summed into their vertices."""
-    out = np.empty((n_vertices, 3))
+def evaluation_arrays(m: int) -> Evaluation:
+    """Room for one :func:`evaluate` of m elements."""
+    return np.empty((m, 3, 3)), np.empty(m), np.empty((m, 8, 3)), np.empty(m, dtype=np.bool_)
+
+
+def scatter(
+    vectors: Array, hexes: NDArray[np.int64], n_vertices: int, out: Array | None = None
+) -> Array:
+    """(n, 3): the corner vectors (m, 8, 3) summed into their vertices (into ``out``)."""
+    out = np.empty((n_vertices, 3)) if out is None else out
     _scatter_kernel(np.ascontiguousarray(vectors), hexes, out)
+    return out
+
+
+def csr_product(matrix: sp.csr_matrix, x: Array, out: Array) -> Array:
+    """``matrix @ x`` for (n, 3) x, into ``out`` (n, 3): rows in parallel, each summed in the
+    order of its entries (as scipy's product sums them)."""
+    _csr_kernel(matrix.indptr, matrix.indices, matrix.data, np.ascontiguousarray(x), out)
     return out
 
 
@@ -685,7 +722,8 @@ def cell_blocks(
     positions: Array,
     centres: Array,
     element_nodes: NDArray[np.int64],
-    corner_weights: Array,
+    hat_table: Array,
+    hat_row: NDArray[np.int64],
     targets: Array,
     root_w: Array,
     warp: Array,
@@ -697,7 +735,8 @@ def cell_blocks(
     Args:
         cell_elements: (cells, per_cell) each cell's elements, padded with m.
         hexes: (m, 8). positions: (n, 3) mm. centres: (nc, 3) mm. element_nodes: (m, 4).
-        corner_weights: (m, 8, 4) the hats. targets: (m, 8, 3) mm. root_w: (m,) sqrt(w).
+        hat_table: (r, 8, 4) the hats; hat_row: (m,) each element's row of it.
+        targets: (m, 8, 3) mm. root_w: (m,) sqrt(w).
         warp: (24, 3) the warp mode's columns b (x) e_d. warp_scale: sqrt(warp relief).
         area: the model's AreaTerm or None.
     """
@@ -706,7 +745,7 @@ def cell_blocks(
     _cell_kernel(
         np.ascontiguousarray(cell_elements), hexes, np.ascontiguousarray(positions), centres,
         element_nodes,
-        corner_weights, targets, root_w, np.ascontiguousarray(warp), float(warp_scale),
+        hat_table, hat_row, targets, root_w, np.ascontiguousarray(warp), float(warp_scale),
         area is not None, inplane, area_w, area_t, out,
     )  # fmt: skip
     return out
@@ -733,10 +772,12 @@ def warm() -> float:
         evaluate(corners, hexes, centred, ones, np.ones(8) / 8, 0.5, area)
         cell_blocks(
             np.zeros((1, 1), dtype=np.int64), hexes, corners, np.zeros((4, 3)),
-            np.arange(4, dtype=np.int64)[None], np.full((1, 8, 4), 0.25), centred, ones,
+            np.arange(4, dtype=np.int64)[None], np.full((1, 8, 4), 0.25),
+            np.zeros(1, dtype=np.int64), centred, ones,
             np.zeros((24, 3)), 0.5, area,
         )  # fmt: skip
     scatter(centred, hexes, 8)
+    csr_product(sp.identity(8, format="csr"), corners, np.empty((8, 3)))
     twist_factors(centred, centred)
     return time.perf_counter() - t0
 

@@ -395,27 +395,32 @@ class ShapeMatchingSolver:
 
     # -- the two steps ---------------------------------------------------------------------
 
-    def _evaluate(self, positions: Array) -> tuple[Array, float, Array]:
+    def _evaluate(
+        self, positions: Array, out: kernels.Evaluation | None = None
+    ) -> tuple[Array, float, Array]:
         """Rotations (m, 3, 3), energy (without the pins) and the weighted rotated targets
         w T R^T (+ the area term's share) (m, 8, 3) whose scatter is the global step's
         right-hand side: the compiled kernel (sim/kernels.py) where numba is there, with the
-        elements it flags redone by the numpy reference and its SVD fallback."""
+        elements it flags redone by the numpy reference and its SVD fallback. ``out``
+        (:func:`kernels.evaluation_arrays`): where the rotations and projections go."""
         if not kernels.AVAILABLE:
-            return self._evaluate_numpy(positions)
+            return self._evaluate_numpy(positions, out)
         R, energies, weighted, bad = kernels.evaluate(
             positions, self.hexes, self.model.targets, self.weights, WARP_MODE,
-            self.warp_relief, self.model.area,
+            self.warp_relief, self.model.area, out,
         )  # fmt: skip
         if bad.any():
             redo = np.flatnonzero(bad)
             R[redo], energies[redo], weighted[redo] = self._evaluate_block(positions, redo)
         return R, float(energies.sum()), weighted
 
-    def _evaluate_numpy(self, positions: Array) -> tuple[Array, float, Array]:
+    def _evaluate_numpy(
+        self, positions: Array, out: kernels.Evaluation | None = None
+    ) -> tuple[Array, float, Array]:
         """The numpy reference of :meth:`_evaluate`, in blocks of LOCAL_BLOCK elements."""
         m = len(self.hexes)
-        R = np.empty((m, 3, 3))
-        weighted = np.empty((m, 8, 3))
+        R = np.empty((m, 3, 3)) if out is None else out[0]
+        weighted = np.empty((m, 8, 3)) if out is None else out[2]
         energy = 0.0
         for lo in range(0, m, LOCAL_BLOCK):
             block = slice(lo, min(m, lo + LOCAL_BLOCK))
@@ -471,23 +476,36 @@ class ShapeMatchingSolver:
         return x
 
     def scatter_corners(
-        self, vectors: Array, elements: slice | NDArray[np.int64] = slice(None)
+        self,
+        vectors: Array,
+        elements: slice | NDArray[np.int64] = slice(None),
+        out: Array | None = None,
     ) -> Array:
-        """(n, 3): per-corner vectors (k, 8, 3) of ``elements`` summed into their vertices."""
+        """(n, 3): per-corner vectors (k, 8, 3) of ``elements`` summed into their vertices
+        (into ``out``)."""
         n = self.L.shape[0]
         if kernels.AVAILABLE and isinstance(elements, slice) and elements == slice(None):
-            return kernels.scatter(vectors, self.hexes, n)
+            return kernels.scatter(vectors, self.hexes, n, out)
         corners = self.hexes[elements].reshape(-1)
-        out = np.empty((n, 3))
+        out = np.empty((n, 3)) if out is None else out
         for i in range(3):
             out[:, i] = np.bincount(corners, weights=vectors[:, :, i].reshape(-1), minlength=n)
         return out
 
-    def _scatter(self, weighted: Array) -> Array:
+    def _scatter(self, weighted: Array, out: Array | None = None) -> Array:
         """The right-hand side (n, 3): the corners' w T R^T summed into vertices, plus pins."""
-        b = self.scatter_corners(weighted)
+        b = self.scatter_corners(weighted, out=out)
         b[self.pins] += self.pin_weight * self.pin_position
         return b
+
+    def _gradient(self, positions: Array, weighted: Array, out: Array, work: Array) -> Array:
+        """G = L x - b (n, 3) into ``out`` for the projections ``weighted`` made at
+        ``positions`` (``work``: (n, 3) room for b)."""
+        if kernels.AVAILABLE:
+            kernels.csr_product(self._L_products, positions, out)
+        else:
+            out[:] = self._L_products @ positions
+        return np.subtract(out, self._scatter(weighted, work), out=out)
 
     def local(self, positions: Array) -> tuple[Array, float]:
         """Best-fit rotations (m, 3, 3) of every target onto its element, and the energy."""
@@ -512,9 +530,11 @@ class ShapeMatchingSolver:
         R, E, _ = self._energy(positions)
         return R, E
 
-    def _energy(self, positions: Array) -> tuple[Array, float, Array]:
+    def _energy(
+        self, positions: Array, out: kernels.Evaluation | None = None
+    ) -> tuple[Array, float, Array]:
         """:meth:`_evaluate` with the pins' term added to the energy."""
-        R, E, weighted = self._evaluate(positions)
+        R, E, weighted = self._evaluate(positions, out)
         d = positions[self.pins] - self.pin_position
         return R, E + self.pin_weight * float(np.einsum("ki,ki->", d, d)), weighted
 
@@ -773,17 +793,28 @@ class ShapeMatchingSolver:
             )
         )
         evaluations = 0  # energy evaluations since the last refresh
+        # the step's arrays live in buffers made once (at 100 mm a step made and freed some
+        # fifteen arrays of 3-18 MB, and glibc's heap kept their pages): one evaluation's room,
+        # whose projections are spent on the gradient at once and whose rotations are those of
+        # x after an accepted step (``rotations_of_x``); x, G and their trials, swapped on
+        # acceptance; and the L-BFGS pairs in history + 1 slots, the spare one for a new pair
+        n = len(x)
+        evaluation = kernels.evaluation_arrays(len(self.hexes))
+        x_t, G, G_t, work = (np.empty((n, 3)) for _ in range(4))
+        q, scaled = np.empty((n, 3)), np.empty((n, 3))
+        slots = history + 1 if history > 0 else 0
+        S_store, Y_store = np.empty((slots, n, 3)), np.empty((slots, n, 3))
+        pairs: list[int] = []  # the slots of the kept pairs (s_k, y_k), oldest first
         t = time.perf_counter()
-        R, E, weighted = self._energy(x)
+        R, E, weighted = self._energy(x, evaluation)
+        rotations_of_x = True
         times["local"] += time.perf_counter() - t
         t = time.perf_counter()
-        G = self._L_products @ x - self._scatter(weighted)
+        self._gradient(x, weighted, G, work)
         times["global"] += time.perf_counter() - t
         grad0 = float(np.sqrt(_dot(G, G)))
         reference = grad_reference if grad_reference is not None else grad0
         energies, grads = [E], [grad0]
-        S: list[Array] = []  # s_k = x_{k+1} - x_k
-        Y: list[Array] = []  # y_k = G_{k+1} - G_k
         rho: list[float] = []
         converged = reference == 0.0 or grad0 <= tol * reference
         stalled = False
@@ -799,16 +830,18 @@ class ShapeMatchingSolver:
                     and evaluations >= HESSIAN_BALANCE * refresh_cost
                 )
             ):
+                inverse = None  # the old H0 and its factor go before the new one is made
                 inverse = newton_inverse(x)
                 since_hessian, evaluations = 0, 0
                 times["hessian"] += time.perf_counter() - t_step
             # two-loop recursion: d = -H G with H0 = L^-1 (or the projected Hessian's inverse)
             t = time.perf_counter()
-            q = G.copy()
+            S, Y = [S_store[i] for i in pairs], [Y_store[i] for i in pairs]
+            np.copyto(q, G)
             alphas = []
             for s_k, y_k, r_k in zip(reversed(S), reversed(Y), reversed(rho), strict=True):
                 a = r_k * _dot(s_k, q)
-                q -= a * y_k
+                q -= np.multiply(y_k, a, out=scaled)
                 alphas.append(a)
             times["accel"] += time.perf_counter() - t
             t = time.perf_counter()
@@ -817,18 +850,17 @@ class ShapeMatchingSolver:
             times["global"] += time.perf_counter() - t
             t = time.perf_counter()
             for s_k, y_k, r_k, a in zip(S, Y, rho, reversed(alphas), strict=True):
-                d += (a - r_k * _dot(y_k, d)) * s_k
-            d = -d
+                d += np.multiply(s_k, a - r_k * _dot(y_k, d), out=scaled)
+            np.negative(d, out=d)
             slope = 2.0 * _dot(G, d)  # directional derivative of E
             times["accel"] += time.perf_counter() - t
             accepted = False
-            local_global = not S and not hessian_every
+            local_global = not pairs and not hessian_every
             for attempt in range(2):
                 if attempt == 1 or slope >= 0.0:  # fall back to the local/global direction
                     if local_global and attempt == 1:
                         break  # it was already the local/global direction
-                    S.clear()
-                    Y.clear()
+                    pairs.clear()
                     rho.clear()
                     factor = self.factor  # a first fallback factorises L: set-up, not "global"
                     t = time.perf_counter()
@@ -840,8 +872,9 @@ class ShapeMatchingSolver:
                 step = 1.0
                 for _ in range(MAX_BACKTRACKS):
                     t = time.perf_counter()
-                    x_t = x + step * d
-                    R_t, E_t, weighted_t = self._energy(x_t)
+                    np.add(x, np.multiply(d, step, out=x_t), out=x_t)
+                    R_t, E_t, weighted_t = self._energy(x_t, evaluation)
+                    rotations_of_x = False
                     evaluations += 1
                     times["local"] += time.perf_counter() - t
                     # the local/global step never raises E: at the rounding level accept
@@ -858,21 +891,22 @@ class ShapeMatchingSolver:
             it += 1
             since_hessian += 1
             t = time.perf_counter()
-            G_t = self._L_products @ x_t - self._scatter(weighted_t)
+            self._gradient(x_t, weighted_t, G_t, work)
             times["global"] += time.perf_counter() - t
             t = time.perf_counter()
-            s_k = x_t - x
-            y_k = G_t - G
-            sy = _dot(s_k, y_k)
-            if history > 0 and sy > 1e-10 * np.sqrt(_dot(s_k, s_k) * _dot(y_k, y_k)):
-                S.append(s_k)
-                Y.append(y_k)
-                rho.append(1.0 / sy)
-                if len(S) > history:
-                    S.pop(0)
-                    Y.pop(0)
-                    rho.pop(0)
-            x, R, E, G = x_t, R_t, E_t, G_t
+            if history > 0:
+                spare = next(i for i in range(slots) if i not in pairs)
+                s_k = np.subtract(x_t, x, out=S_store[spare])
+                y_k = np.subtract(G_t, G, out=Y_store[spare])
+                sy = _dot(s_k, y_k)
+                if sy > 1e-10 * np.sqrt(_dot(s_k, s_k) * _dot(y_k, y_k)):
+                    pairs.append(spare)
+                    rho.append(1.0 / sy)
+                    if len(pairs) > history:
+                        pairs.pop(0)
+                        rho.pop(0)
+            x, x_t, G, G_t = x_t, x, G_t, G
+            R, E, rotations_of_x = R_t, E_t, True
             times["accel"] += time.perf_counter() - t
             grad = float(np.sqrt(_dot(G, G)))
             energies.append(E)
@@ -883,6 +917,8 @@ class ShapeMatchingSolver:
             if not converged and _is_stalled(energies, stall_window):
                 stalled = True
                 break
+        if not rotations_of_x:  # the buffer holds a rejected trial's
+            R = self._energy(x)[0]
         return self._result(x, R, it, converged, stalled, energies, grads, t_start, times)
 
 

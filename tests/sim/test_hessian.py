@@ -135,9 +135,9 @@ def test_automatic_refresh_does_not_depend_on_the_machines_speed() -> None:
     fast = solver.solve(State(mesh.vertices), max_iterations=3000, hessian_every=-1)
     energy = solver._energy
 
-    def slowed(positions: np.ndarray):  # type: ignore[no-untyped-def]
+    def slowed(positions: np.ndarray, out=None):  # type: ignore[no-untyped-def]
         time.sleep(0.01)
-        return energy(positions)
+        return energy(positions, out)
 
     solver._energy = slowed  # type: ignore[method-assign]
     slow = solver.solve(State(mesh.vertices), max_iterations=3000, hessian_every=-1)

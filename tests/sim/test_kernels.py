@@ -115,6 +115,34 @@ def test_fortran_ordered_positions_give_the_same_step() -> None:
     assert layouts == {"C"}
 
 
+def test_the_local_step_writes_into_given_arrays_what_it_returns() -> None:
+    # the solver's buffers: the same figures as fresh arrays, in the arrays given (whatever
+    # they held before)
+    solver, x = noisy_fold(3, 0.45, 0.01)
+    args = (x, solver.hexes, solver.model.targets, solver.weights, WARP_MODE,
+            solver.warp_relief, solver.model.area)  # fmt: skip
+    fresh = kernels.evaluate(*args)
+    room = kernels.evaluation_arrays(len(solver.hexes))
+    for a in room:
+        a.fill(np.nan if a.dtype.kind == "f" else True)
+    given_back = kernels.evaluate(*args, out=room)
+    for a, b, c in zip(fresh, given_back, room, strict=True):
+        assert b is c and np.array_equal(a, b)
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 10_000), n=st.integers(1, 60), density=st.floats(0.0, 0.5))
+def test_the_compiled_product_is_scipys_to_the_bit(seed: int, n: int, density: float) -> None:
+    import scipy.sparse as sp
+
+    rng = np.random.default_rng(seed)
+    A = sp.random(n, n, density=density, format="csr", random_state=rng)
+    x = rng.normal(size=(n, 3))
+    out = np.full((n, 3), np.nan)
+    assert kernels.csr_product(A, x, out) is out
+    assert np.array_equal(out, A @ x)
+
+
 @settings(max_examples=8, deadline=None)
 @given(
     seed=st.integers(0, 10_000),

@@ -126,6 +126,21 @@ def test_lbfgs_and_anderson_reach_the_same_fold() -> None:
     assert set(anderson.timings) == set(lbfgs.timings)
 
 
+@pytest.mark.parametrize("max_iterations", [1, 7, 40, 400])
+def test_the_solve_returns_the_rotations_of_its_positions(max_iterations: int) -> None:
+    # the L-BFGS steps reuse one evaluation's arrays: what the result says are the rotations
+    # must be those of the positions it returns, however the solve stopped
+    mesh = build_mesh(layout_from_codes(coupon(1.0, size=6.0)), 0.5)
+    solver = ShapeMatchingSolver(build_model(mesh, MATERIAL))
+    result = solver.solve(State(mesh.vertices), max_iterations=max_iterations, history=2)
+    assert np.array_equal(result.state.rotations, solver.local(result.state.positions)[0])
+    # and asked for more than rounding allows, from its own fold: it stops on a trial that
+    # does not lower E (the arrays hold that trial's rotations)
+    again = solver.solve(result.state, max_iterations=400, tol=0.0, stall_window=10**6)
+    assert again.stalled
+    assert np.array_equal(again.state.rotations, solver.local(again.state.positions)[0])
+
+
 def test_a_solve_that_cannot_converge_is_not_reported_converged() -> None:
     mesh = build_mesh(layout_from_codes(coupon(1.0)), 0.5)
     solver = ShapeMatchingSolver(build_model(mesh, MATERIAL))
