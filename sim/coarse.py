@@ -89,7 +89,7 @@ class CoarseSpace:
         used, node = np.unique(node_key.reshape(-1), return_inverse=True)
         self.element_nodes = node.reshape(m, 4)
         self.n_nodes = len(used)
-        self.phi = _vertex_hats(hexes, self.element_nodes, self.corner_weights(), n_vertices)
+        self.phi = _vertex_hats(hexes, self.element_nodes, self.hat_table, self.hat_row, n_vertices)
         self.phi_t = self.phi.T.tocsr()
         self.mass = np.asarray(self.phi.sum(axis=0)).ravel()
         # the elements of each cell, padded to the fullest cell (pads index element m, weight
@@ -280,14 +280,14 @@ class CoarseSpace:
 
 
 def _vertex_hats(
-    hexes: NDArray[np.int64], element_nodes: NDArray[np.int64], corner_weights: Array,
-    n_vertices: int,
+    hexes: NDArray[np.int64], element_nodes: NDArray[np.int64], hat_table: Array,
+    hat_row: NDArray[np.int64], n_vertices: int,
 ) -> sp.csr_matrix:  # fmt: skip
     """(n, nodes) every vertex's hats, from the first element corner that holds it (all agree;
     a vertex no hex holds, none in build_mesh, gets none)."""
     vertex, first = np.unique(hexes.reshape(-1), return_index=True)
     e, a = np.divmod(first, 8)
-    vals = corner_weights[e, a].reshape(-1)
+    vals = hat_table[hat_row[e], a].reshape(-1)
     keep = vals > 0.0
     rows = np.repeat(vertex, 4)[keep]
     cols = element_nodes[e].reshape(-1)[keep]
@@ -325,6 +325,8 @@ def _node_block_pattern(
         column 6 l + e for the cell's nodes k, l and dofs d, e.
     """
     cells = len(cell_nodes)
+    if 36 * 16 * cells >= 2**31:  # int32 indices and slots (never near: 6M coarse nodes)
+        raise ValueError(f"coarse space: {cells} cells overflow its int32 pattern")
     # block (k, l) of a cell is the node pair (column node l, row node k)
     keys = cell_nodes[:, None, :] * n_nodes + cell_nodes[:, :, None]  # (cells, k, l)
     pairs, pair_of = np.unique(keys.reshape(-1), return_inverse=True)

@@ -703,7 +703,15 @@ def scatter(
 
 def csr_product(matrix: sp.csr_matrix, x: Array, out: Array) -> Array:
     """``matrix @ x`` for (n, 3) x, into ``out`` (n, 3): rows in parallel, each summed in the
-    order of its entries (as scipy's product sums them)."""
+    order of its entries (as scipy's product sums them; bit for bit where neither fuses a
+    multiply and an add, as on x86-64)."""
+    rows, cols = matrix.shape
+    if matrix.format != "csr" or x.shape != (cols, 3) or out.shape != (rows, 3):
+        # the kernel does not check its bounds
+        raise ValueError(
+            f"csr_product: a CSR matrix, x ({cols}, 3) and out ({rows}, 3), got "
+            f"{matrix.format} {matrix.shape}, x {x.shape}, out {out.shape}"
+        )
     _csr_kernel(matrix.indptr, matrix.indices, matrix.data, np.ascontiguousarray(x), out)
     return out
 

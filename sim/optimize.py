@@ -591,8 +591,8 @@ def optimize(
             # the trial fold corrects the linearisation along the step it took, then a smaller
             # box: the sensitivities are the smooth model's, and the re-fold's sampled resin
             # fills answer a clamp's edge in steps ("a staircase", docs/inverse-design.md)
-            made = trial_distances(candidate, target, len(d))
-            if made is not None:
+            made = None if lost else trial_distances(candidate, base, target)
+            if made is not None:  # (a fold that lost a clamp is another layout, not the step)
                 J = broyden_update(J, d, trial - base_v, made)
             trust /= 2
         if not improved:
@@ -769,12 +769,14 @@ def broyden_update(J: Array, d: Array, step: Array, made: Array) -> Array:
 
 
 def trial_distances(
-    trial: FoldEval, target: tuple[Array, NDArray[np.int64]], k: int
+    trial: FoldEval, base: FoldEval, target: tuple[Array, NDArray[np.int64]]
 ) -> Array | None:
-    """The (k,) distances of :func:`two_sided_distances` of a ``trial`` fold, None when its
-    surface has other vertices than the k - len(target) of the fold it is compared with."""
+    """The distances of :func:`two_sided_distances` of a ``trial`` fold, in the order of
+    ``base``'s (:func:`distance_jacobian`), or None when its mid-surface's vertices are not
+    ``base``'s (at rest)."""
     used, tris = mid_surface(trial.mesh)
-    if k != len(used) + len(target[0]):
+    used_base, _ = mid_surface(base.mesh)
+    if not np.array_equal(trial.mesh.vertices[used], base.mesh.vertices[used_base]):
         return None
     return two_sided_distances(trial.distance.aligned, tris, target)
 

@@ -830,7 +830,9 @@ class ShapeMatchingSolver:
                     and evaluations >= HESSIAN_BALANCE * refresh_cost
                 )
             ):
-                inverse = None  # the old H0 and its factor go before the new one is made
+                # the old two-level H0 and its coarse factor go before the new one is made (the
+                # full Hessian's factor is refactorised in place)
+                inverse = None
                 inverse = newton_inverse(x)
                 since_hessian, evaluations = 0, 0
                 times["hessian"] += time.perf_counter() - t_step

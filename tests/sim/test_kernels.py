@@ -141,6 +141,10 @@ def test_the_compiled_product_is_scipys_to_the_bit(seed: int, n: int, density: f
     out = np.full((n, 3), np.nan)
     assert kernels.csr_product(A, x, out) is out
     assert np.array_equal(out, A @ x)
+    with pytest.raises(ValueError, match="a CSR matrix"):  # the kernel checks no bounds
+        kernels.csr_product(A.tocsc(), x, out)
+    with pytest.raises(ValueError, match="out"):
+        kernels.csr_product(A, x, np.empty((n + 1, 3)))
 
 
 @settings(max_examples=8, deadline=None)

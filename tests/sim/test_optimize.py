@@ -367,6 +367,10 @@ def test_distance_rates_follow_the_realignment() -> None:
     up = np.array([0.0, 0.0, 1.0])
     bump = np.exp(-((a[:, 0] - 6.0) ** 2 + (a[:, 1] - 2.0) ** 2) / 6.0)[:, None] * up
     d, J = distance_rates(a, fold_F, np.stack([rigid, bump]), target)
+    # the distances a failed trial corrects J with come in the same order (broyden_update)
+    from shrinkfold.sim.optimize import two_sided_distances
+
+    assert np.array_equal(two_sided_distances(a, fold_F, target), d)
     n = len(a)
     assert np.abs(J[:, 0]).max() < 1e-9
     eps = 0.05
