@@ -89,7 +89,9 @@ class CoarseSpace:
         used, node = np.unique(node_key.reshape(-1), return_inverse=True)
         self.element_nodes = node.reshape(m, 4)
         self.n_nodes = len(used)
-        self.phi = _vertex_hats(hexes, self.element_nodes, self.hat_table, self.hat_row, n_vertices)
+        self.phi = _vertex_hats(
+            hexes, self.element_nodes, self.hat_table, self.hat_row, n_vertices, self.n_nodes
+        )
         self.phi_t = self.phi.T.tocsr()
         self.mass = np.asarray(self.phi.sum(axis=0)).ravel()
         # the elements of each cell, padded to the fullest cell (pads index element m, weight
@@ -281,7 +283,7 @@ class CoarseSpace:
 
 def _vertex_hats(
     hexes: NDArray[np.int64], element_nodes: NDArray[np.int64], hat_table: Array,
-    hat_row: NDArray[np.int64], n_vertices: int,
+    hat_row: NDArray[np.int64], n_vertices: int, n_nodes: int,
 ) -> sp.csr_matrix:  # fmt: skip
     """(n, nodes) every vertex's hats, from the first element corner that holds it (all agree;
     a vertex no hex holds, none in build_mesh, gets none)."""
@@ -291,7 +293,6 @@ def _vertex_hats(
     keep = vals > 0.0
     rows = np.repeat(vertex, 4)[keep]
     cols = element_nodes[e].reshape(-1)[keep]
-    n_nodes = int(element_nodes.max()) + 1
     return sp.csr_matrix((vals[keep], (rows, cols)), shape=(n_vertices, n_nodes))
 
 
