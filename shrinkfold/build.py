@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import platform
 import sys
 import time
@@ -57,6 +58,8 @@ class BuildOptions:
     units: str = "mm"
     element_mm: float | None = None
     optimize: bool = False
+    #: with ``optimize``: stop at this max distance to the target, mm (None: 2 % of its diameter)
+    tolerance_mm: float | None = None
     #: metric control: two-sided clamps where a doubly curved target must shrink less
     clamps: bool = True
     argv: Sequence[str] = field(default_factory=lambda: list(sys.argv))
@@ -284,7 +287,10 @@ def _optimize(
         )
     from shrinkfold.sim.optimize import OptimizeSettings, optimize
 
-    settings = OptimizeSettings(element_mm=options.element_mm or OptimizeSettings.element_mm)
+    settings = OptimizeSettings(
+        element_mm=options.element_mm or OptimizeSettings.element_mm,
+        tolerance_mm=options.tolerance_mm,
+    )
     target = (mapping.surface.vertices, mapping.surface.faces)
     result = optimize(codes, calibration, target, settings, progress)
     return result.codes, result
@@ -381,6 +387,11 @@ def build(source: Path | str, options: BuildOptions, progress: Progress = _quiet
         raise ShrinkfoldError(
             f"--skip {','.join(sorted(unknown))}: unknown stage; stages: {', '.join(SKIPPABLE)}"
         )
+    if options.tolerance_mm is not None:
+        if not options.optimize:
+            raise ShrinkfoldError("--tolerance-mm sets the stop of --optimize: add --optimize")
+        if not math.isfinite(options.tolerance_mm) or options.tolerance_mm <= 0:
+            raise ShrinkfoldError(f"--tolerance-mm {options.tolerance_mm:g}: must be > 0 (mm)")
     if options.units != "mm" and source.suffix.lower() in (".py", ".json"):
         raise ShrinkfoldError(
             f"--units {options.units}: {source} is in mm by definition (units apply to surfaces)"

@@ -69,6 +69,13 @@ def make_parser() -> argparse.ArgumentParser:
     )
     b.add_argument("--optimize", action="store_true", help="closed-loop pattern optimisation")
     b.add_argument(
+        "--tolerance-mm",
+        type=float,
+        metavar="MM",
+        help="with --optimize: stop at this max distance to the target "
+        "(default 2 %% of the target's diameter)",
+    )
+    b.add_argument(
         "--no-clamps",
         dest="clamps",
         action="store_false",
@@ -119,6 +126,13 @@ def make_parser() -> argparse.ArgumentParser:
         "toward the target surface.",
     )
     opt.add_argument("out", type=Path, metavar="OUT")
+    opt.add_argument(
+        "--tolerance-mm",
+        type=float,
+        metavar="MM",
+        help="stop at this max distance to the target (default: the recorded one, "
+        "else 2 %% of the target's diameter)",
+    )
     opt.set_defaults(run=_cmd_optimize)
 
     cal = sub.add_parser(
@@ -178,7 +192,9 @@ def _cmd_build(args: argparse.Namespace) -> int:
         units=args.units,
         element_mm=args.element_mm,
         optimize=args.optimize,
+        tolerance_mm=args.tolerance_mm,
         clamps=args.clamps,
+        argv=getattr(args, "argv", None) or list(sys.argv),
     )
     result = build(args.source, options, _progress(args.quiet))
     if not args.quiet:
@@ -263,6 +279,16 @@ def _cmd_optimize(args: argparse.Namespace) -> int:
     build_args.optimize = True
     build_args.skip = ",".join(s for s in build_args.skip.split(",") if s.strip() != "sim")
     build_args.quiet = args.quiet
+    if args.tolerance_mm is not None:
+        build_args.tolerance_mm = args.tolerance_mm
+    # the rebuilt folder records a build command (argparse keeps an option's last value), so
+    # that `shrinkfold optimize OUT` can run on it again
+    build_args.argv = [
+        *argv,
+        *("-o", str(args.out), "--optimize", f"--skip={build_args.skip}"),
+    ]
+    if build_args.tolerance_mm is not None:
+        build_args.argv += ["--tolerance-mm", repr(build_args.tolerance_mm)]
     return _cmd_build(build_args)
 
 

@@ -160,6 +160,12 @@ def test_optimize_cli_errors(cli, tmp_path: Path) -> None:  # type: ignore[no-un
     assert skipped.returncode == 1 and "drop 'sim'" in skipped.stderr
     nothing = cli("optimize", tmp_path / "nowhere")
     assert nothing.returncode == 1 and "not a build folder" in nothing.stderr
+    bowl = ROOT / "designs" / "bowl.py"
+    alone = cli("build", bowl, "--tolerance-mm", "0.5", "--skip", "sim,masks")
+    assert alone.returncode == 1 and "add --optimize" in alone.stderr
+    for bad_tolerance in ("0", "-1", "nan"):
+        wrong = cli("build", bowl, "--optimize", "--tolerance-mm", bad_tolerance)
+        assert wrong.returncode == 1 and "--tolerance-mm" in wrong.stderr, wrong.stderr
 
 
 def test_optimize_command_rebuilds_the_folder(cli, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
@@ -179,6 +185,24 @@ def test_optimize_command_rebuilds_the_folder(cli, tmp_path: Path) -> None:  # t
     report = (out / "report.html").read_text()
     assert 'id="optimization"' in report
     assert "open loop: distance to the target" in report and "optimised: distance" in report
+
+
+def test_optimize_command_takes_a_tolerance_and_runs_again(cli, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    out = tmp_path / "bowl"
+    args = [f"--set={a}" for a in SMALL_BOWL]
+    run = cli("build", ROOT / "designs" / "bowl.py", "-o", out, *args, "--skip", "sim,masks,report")
+    assert run.returncode == 0, run.stderr
+    loose = cli("optimize", out, "--tolerance-mm", "50")
+    assert loose.returncode == 0, loose.stderr
+    opt = json.loads((out / "metrics.json").read_text())["optimization"]
+    # an open loop within the tolerance stops at once
+    assert opt["tolerance_mm"] == 50 and opt["reached_tolerance"] and len(opt["history"]) == 1
+    assert opt["stop"] == "tolerance reached"
+    assert opt["optimized"]["hausdorff_mm"] == opt["open_loop"]["hausdorff_mm"]
+    # the rebuilt folder records a build command with the tolerance: optimize runs on it again
+    again = cli("optimize", out)
+    assert again.returncode == 0, again.stderr
+    assert json.loads((out / "metrics.json").read_text())["optimization"]["tolerance_mm"] == 50
 
 
 def test_family_alternatives_are_the_other_covering_families(small_bowl) -> None:  # type: ignore[no-untyped-def]
