@@ -141,6 +141,61 @@ def test_the_solve_returns_the_rotations_of_its_positions(max_iterations: int) -
     assert np.array_equal(again.state.rotations, solver.local(again.state.positions)[0])
 
 
+def _textbook_lbfgs(solver: ShapeMatchingSolver, x0: np.ndarray, steps: int, history: int):  # type: ignore[no-untyped-def]
+    """L-BFGS as Nocedal & Wright write it (lists of fresh arrays, H0 = L^-1, Armijo halving,
+    the first step the plain local/global one): what the solver's buffers must reproduce."""
+    from shrinkfold.sim.solver import ARMIJO_C, MAX_BACKTRACKS
+
+    def gradient(x: np.ndarray) -> np.ndarray:
+        return np.asarray(solver._L_products @ x - solver.rhs(x))
+
+    x, E, G = x0.copy(), solver.energy(x0)[1], gradient(x0)
+    S: list[np.ndarray] = []
+    Y: list[np.ndarray] = []
+    for _ in range(steps):
+        q, alphas = G.copy(), []
+        for s, y in zip(reversed(S), reversed(Y), strict=True):
+            alphas.append(float(np.sum(s * q)) / float(np.sum(s * y)))
+            q = q - alphas[-1] * y
+        d = np.asarray(solver.factor(q))
+        for s, y, a in zip(S, Y, reversed(alphas), strict=True):
+            d = d + s * (a - float(np.sum(y * d)) / float(np.sum(s * y)))
+        d = -d
+        slope = 2.0 * float(np.sum(G * d))
+        assert slope < 0.0
+        step = 1.0
+        for _ in range(MAX_BACKTRACKS):
+            x_t = x + step * d
+            E_t = solver.energy(x_t)[1]
+            if E_t <= E + ARMIJO_C * step * slope or (not S and step == 1.0 and E_t <= E):
+                break
+            step /= 2
+        else:
+            raise AssertionError("no step lowers E")
+        G_t = gradient(x_t)
+        s, y = x_t - x, G_t - G
+        if float(np.sum(s * y)) > 1e-10 * float(np.linalg.norm(s) * np.linalg.norm(y)):
+            S, Y = [*S, s][-history:], [*Y, y][-history:]
+        x, E, G = x_t, E_t, G_t
+    return x
+
+
+@pytest.mark.parametrize("history", [1, 3])
+def test_the_lbfgs_buffers_take_the_textbook_steps(history: int) -> None:
+    # the solver keeps its pairs in history + 1 reused slots and swaps x, G with their trials:
+    # 30 steps (the ring wraps many times) land where the textbook recursion does
+    mesh = build_mesh(layout_from_codes(coupon(1.0, size=6.0)), 0.5)
+    solver = ShapeMatchingSolver(build_model(mesh, MATERIAL))
+    result = solver.solve(
+        State(mesh.vertices), max_iterations=30, history=history, hessian_every=0, tol=0.0
+    )
+    assert result.iterations == 30
+    expected = _textbook_lbfgs(solver, mesh.vertices, 30, history)
+    moved = float(np.abs(expected - mesh.vertices).max())
+    assert moved > 0.1
+    assert float(np.abs(result.state.positions - expected).max()) < 1e-9 * moved
+
+
 def test_a_solve_that_cannot_converge_is_not_reported_converged() -> None:
     mesh = build_mesh(layout_from_codes(coupon(1.0)), 0.5)
     solver = ShapeMatchingSolver(build_model(mesh, MATERIAL))
