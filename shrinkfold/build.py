@@ -305,6 +305,7 @@ def provenance(source: Path, options: BuildOptions, calibration: Calibration) ->
 
     return {
         "command": list(options.argv),
+        "cwd": str(Path.cwd()),  # what a relative SOURCE in the command is relative to
         "source": str(source),
         "source_sha256": hashlib.sha256(source.read_bytes()).hexdigest(),
         "calibration": {"name": calibration.name, "sha256": calibration.sha256},
@@ -391,7 +392,9 @@ def build(source: Path | str, options: BuildOptions, progress: Progress = _quiet
         if not options.optimize:
             raise ShrinkfoldError("--tolerance-mm sets the stop of --optimize: add --optimize")
         if not math.isfinite(options.tolerance_mm) or options.tolerance_mm <= 0:
-            raise ShrinkfoldError(f"--tolerance-mm {options.tolerance_mm:g}: must be > 0 (mm)")
+            raise ShrinkfoldError(
+                f"--tolerance-mm {options.tolerance_mm:g}: must be a finite number > 0 (mm)"
+            )
     if options.units != "mm" and source.suffix.lower() in (".py", ".json"):
         raise ShrinkfoldError(
             f"--units {options.units}: {source} is in mm by definition (units apply to surfaces)"

@@ -6,6 +6,8 @@ Exit codes: 0 success, 1 user error (one line ``shrinkfold: error: ...`` on stde
 from __future__ import annotations
 
 import argparse
+import contextlib
+import io
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -24,20 +26,24 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"shrinkfold: usage error: {message}\n")
 
 
-def _common() -> _Parser:
+def _common(default: object = False) -> _Parser:
     common = _Parser(add_help=False)
-    common.add_argument("--debug", action="store_true", help="show tracebacks")
-    common.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    common.add_argument("--debug", action="store_true", default=default, help="show tracebacks")
+    common.add_argument(
+        "--quiet", action="store_true", default=default, help="no progress on stderr"
+    )
     return common
 
 
 def make_parser() -> argparse.ArgumentParser:
-    common = _common()
+    # the commands' own --debug / --quiet leave the top level's value when not given
+    # (`shrinkfold --quiet build ...` is quiet too)
+    common = _common(argparse.SUPPRESS)
     parser = _Parser(
         prog="shrinkfold",
         description="Design tool for 4D-printed self-folding shrink-film shells: folding codes, "
         "parametric CAD, fold simulation, masks and print jobs.",
-        parents=[common],
+        parents=[_common()],
     )
     sub = parser.add_subparsers(
         dest="command", required=True, metavar="COMMAND", parser_class=_Parser
@@ -73,7 +79,7 @@ def make_parser() -> argparse.ArgumentParser:
         type=float,
         metavar="MM",
         help="with --optimize: stop at this max distance to the target "
-        "(default 2 %% of the target's diameter)",
+        "(default 2 %% of the target's diameter; recorded for shrinkfold optimize OUT)",
     )
     b.add_argument(
         "--no-clamps",
@@ -130,8 +136,8 @@ def make_parser() -> argparse.ArgumentParser:
         "--tolerance-mm",
         type=float,
         metavar="MM",
-        help="stop at this max distance to the target (default: the recorded one, "
-        "else 2 %% of the target's diameter)",
+        help="stop at this max distance to the target (default: the one OUT's build "
+        "recorded, else 2 %% of the target's diameter; build OUT again to drop it)",
     )
     opt.set_defaults(run=_cmd_optimize)
 
@@ -267,29 +273,62 @@ def _cmd_optimize(args: argparse.Namespace) -> int:
             f"{args.out}: not a build folder with a provenance.json recording a build "
             f"command; run shrinkfold build SOURCE -o {args.out} first"
         ) from None
-    build_args = make_parser().parse_args(argv[at:])
-    source = Path(build_args.source)
+    try:  # (argparse reports on stderr and exits: one line here instead)
+        with contextlib.redirect_stderr(io.StringIO()):
+            build_args = make_parser().parse_args(argv[at:])
+    except SystemExit:
+        raise ShrinkfoldError(
+            f"{record}: cannot read the recorded build command {' '.join(argv[at:])!r}; "
+            f"run shrinkfold build SOURCE -o {args.out} again"
+        ) from None
+    source = recorded_source = Path(build_args.source)
+    if not source.is_absolute() and isinstance(prov.get("cwd"), str):
+        source = Path(prov["cwd"]) / source  # recorded relative to the build's folder
     if not source.is_file():
         raise ShrinkfoldError(f"{record}: the source {source} is no longer there")
     if hashlib.sha256(source.read_bytes()).hexdigest() != prov.get("source_sha256"):
         raise ShrinkfoldError(
             f"{record}: {source} changed since {args.out} was built; build it again first"
         )
+    build_args.source = source
     build_args.out = args.out
     build_args.optimize = True
     build_args.skip = ",".join(s for s in build_args.skip.split(",") if s.strip() != "sim")
     build_args.quiet = args.quiet
     if args.tolerance_mm is not None:
         build_args.tolerance_mm = args.tolerance_mm
-    # the rebuilt folder records a build command (argparse keeps an option's last value), so
-    # that `shrinkfold optimize OUT` can run on it again
+    # the rebuilt folder records the build command it is, so that `shrinkfold optimize OUT`
+    # runs on it again
     build_args.argv = [
-        *argv,
-        *("-o", str(args.out), "--optimize", f"--skip={build_args.skip}"),
+        *argv[: at + 1],
+        str(source),
+        *_without(argv[at + 1 :], recorded_source, ("-o", "--out", "--skip", "--tolerance-mm")),
+        *("-o", str(args.out.resolve()), "--optimize", f"--skip={build_args.skip}"),
     ]
     if build_args.tolerance_mm is not None:
         build_args.argv += ["--tolerance-mm", repr(build_args.tolerance_mm)]
     return _cmd_build(build_args)
+
+
+def _without(tokens: Sequence[str], source: Path, valued: tuple[str, ...]) -> list[str]:
+    """A recorded build command's tokens after ``build`` without SOURCE (its first token
+    naming the path ``source``), ``--optimize`` and the options ``valued`` with their values (as
+    ``--opt VALUE`` or ``--opt=VALUE``)."""
+    out: list[str] = []
+    skip_next = False
+    seen_source = False
+    for token in tokens:
+        if skip_next:
+            skip_next = False
+        elif token in valued:
+            skip_next = True
+        elif token == "--optimize" or (token.split("=", 1)[0] in valued and "=" in token):
+            pass
+        elif not seen_source and Path(token) == source:
+            seen_source = True
+        else:
+            out.append(token)
+    return out
 
 
 def _cmd_calibrate(args: argparse.Namespace) -> int:
@@ -339,6 +378,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the console script and of ``python -m shrinkfold``."""
     parser = make_parser()
     args = parser.parse_args(argv)
+    if argv is not None:  # called in a process of its own (regen, tests): record this command
+        args.argv = ["shrinkfold", *map(str, argv)]
     try:
         return int(args.run(args))
     except KeyboardInterrupt:

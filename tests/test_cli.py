@@ -279,6 +279,32 @@ def test_usage_errors_exit_2(cli) -> None:  # type: ignore[no-untyped-def]
     assert cli("frobnicate").returncode == 2
 
 
+@pytest.mark.parametrize("where", ["before", "after"])
+def test_debug_and_quiet_work_before_or_after_the_command(where: str) -> None:
+    from shrinkfold.cli import make_parser
+
+    for flag in ("--quiet", "--debug"):
+        command = ["build", "designs/bowl.py"]
+        argv = [flag, *command] if where == "before" else [*command, flag]
+        args = make_parser().parse_args(argv)
+        assert getattr(args, flag[2:]) is True
+        other = "debug" if flag == "--quiet" else "quiet"
+        assert getattr(args, other) is False
+    plain = make_parser().parse_args(["build", "designs/bowl.py"])
+    assert plain.quiet is False and plain.debug is False
+
+
+def test_quiet_before_the_command_silences_the_progress(cli, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    codes = tmp_path / "c.json"
+    assert cli("codes", COUPONS, "-o", codes).returncode == 0
+    build = ("build", codes, "-o", tmp_path / "out", "--skip", "sim,masks,report")
+    loud = cli(*build)
+    assert loud.returncode == 0 and "] layout:" in loud.stderr, loud.stderr
+    quiet = cli("--quiet", *build)
+    assert quiet.returncode == 0, quiet.stderr
+    assert quiet.stderr.strip() == ""
+
+
 def test_new_writes_a_design_that_builds(cli, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
     run = cli("new", "my_sheet")
     assert run.returncode == 0 and (tmp_path / "my_sheet.py").exists()

@@ -21,6 +21,7 @@ from shrinkfold.sim.optimize import (
 )
 
 from shrinkfold.build import BuildOptions, load_source, resolve_calibration, resolve_patterns
+from shrinkfold.cli import make_parser
 from shrinkfold.codes import Codes
 from shrinkfold.layout import layout_from_codes
 from shrinkfold.surface.mapper import current
@@ -199,10 +200,18 @@ def test_optimize_command_takes_a_tolerance_and_runs_again(cli, tmp_path: Path) 
     assert opt["tolerance_mm"] == 50 and opt["reached_tolerance"] and len(opt["history"]) == 1
     assert opt["stop"] == "tolerance reached"
     assert opt["optimized"]["hausdorff_mm"] == opt["open_loop"]["hausdorff_mm"]
-    # the rebuilt folder records a build command with the tolerance: optimize runs on it again
-    again = cli("optimize", out)
-    assert again.returncode == 0, again.stderr
-    assert json.loads((out / "metrics.json").read_text())["optimization"]["tolerance_mm"] == 50
+    # the rebuilt folder records the build command it is: optimize runs on it again, and a
+    # tolerance given then wins over the recorded one
+    for given, expected in ((None, 50.0), ("40", 40.0), (None, 40.0)):
+        again = cli("optimize", out, *(() if given is None else ("--tolerance-mm", given)))
+        assert again.returncode == 0, again.stderr
+        opt = json.loads((out / "metrics.json").read_text())["optimization"]
+        assert opt["tolerance_mm"] == expected
+        command = json.loads((out / "provenance.json").read_text())["command"]
+        recorded = make_parser().parse_args(command[command.index("build") :])
+        assert sorted(recorded.assignments) == sorted(SMALL_BOWL)
+        assert recorded.skip == "masks,report" and recorded.optimize
+        assert recorded.tolerance_mm == expected and command.count("-o") == 1
 
 
 def test_family_alternatives_are_the_other_covering_families(small_bowl) -> None:  # type: ignore[no-untyped-def]
