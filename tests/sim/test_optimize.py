@@ -214,6 +214,26 @@ def test_optimize_command_takes_a_tolerance_and_runs_again(cli, tmp_path: Path) 
         assert recorded.tolerance_mm == expected and command.count("-o") == 1
 
 
+def test_the_optimize_benchmark_reports_the_loop_against_the_issue_targets() -> None:
+    import subprocess
+    import sys
+
+    run = subprocess.run(
+        [sys.executable, "bench/optimize_bench.py", "bowl", "--json"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
+    assert run.returncode == 0, run.stderr
+    (row,) = json.loads(run.stdout.strip().splitlines()[-1])["designs"]
+    assert row["design"] == "bowl" and row["stop"]
+    assert row["max_mm"] <= row["open_max_mm"]
+    assert row["ratio"] == round(row["open_max_mm"] / row["max_mm"], 3)
+    assert row["met"] == (2 * row["max_mm"] <= row["open_max_mm"])
+    assert "bowl" in run.stdout.splitlines()[1]  # the table's row
+
+
 def test_family_alternatives_are_the_other_covering_families(small_bowl) -> None:  # type: ignore[no-untyped-def]
     from shrinkfold.sim.optimize import alternative_families
 
