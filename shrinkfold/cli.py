@@ -35,6 +35,11 @@ def _common(default: object = False) -> _Parser:
     return common
 
 
+def _tolerance_option(parser: argparse.ArgumentParser, help: str) -> None:
+    """The closed loop's ``--tolerance-mm MM`` (build --optimize, optimize OUT)."""
+    parser.add_argument("--tolerance-mm", type=float, metavar="MM", help=help)
+
+
 def make_parser() -> argparse.ArgumentParser:
     # the commands' own --debug / --quiet leave the top level's value when not given
     # (`shrinkfold --quiet build ...` is quiet too)
@@ -74,13 +79,10 @@ def make_parser() -> argparse.ArgumentParser:
         "--allow-failed-checks", action="store_true", help="write OUT even if checks fail"
     )
     b.add_argument("--optimize", action="store_true", help="closed-loop pattern optimisation")
-    b.add_argument(
-        "--tolerance-mm",
-        type=float,
-        metavar="MM",
-        help="with --optimize: stop at this max distance to the target "
-        "(default 2 %% of the target's diameter; recorded for shrinkfold optimize OUT)",
-    )
+    _tolerance_option(
+        b, "with --optimize: stop at this max distance to the target (default 2 %% of the "
+        "target's diameter; recorded for shrinkfold optimize OUT)",
+    )  # fmt: skip
     b.add_argument(
         "--no-clamps",
         dest="clamps",
@@ -132,13 +134,10 @@ def make_parser() -> argparse.ArgumentParser:
         "toward the target surface.",
     )
     opt.add_argument("out", type=Path, metavar="OUT")
-    opt.add_argument(
-        "--tolerance-mm",
-        type=float,
-        metavar="MM",
-        help="stop at this max distance to the target (default: the one OUT's build "
+    _tolerance_option(
+        opt, "stop at this max distance to the target (default: the one OUT's build "
         "recorded, else 2 %% of the target's diameter; build OUT again to drop it)",
-    )
+    )  # fmt: skip
     opt.set_defaults(run=_cmd_optimize)
 
     cal = sub.add_parser(
@@ -200,7 +199,7 @@ def _cmd_build(args: argparse.Namespace) -> int:
         optimize=args.optimize,
         tolerance_mm=args.tolerance_mm,
         clamps=args.clamps,
-        argv=getattr(args, "argv", None) or list(sys.argv),
+        argv=args.argv,
     )
     result = build(args.source, options, _progress(args.quiet))
     if not args.quiet:
@@ -378,8 +377,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the console script and of ``python -m shrinkfold``."""
     parser = make_parser()
     args = parser.parse_args(argv)
-    if argv is not None:  # called in a process of its own (regen, tests): record this command
-        args.argv = ["shrinkfold", *map(str, argv)]
+    # the command a build records: called in a process of its own (regen, tests), the one given
+    args.argv = list(sys.argv) if argv is None else ["shrinkfold", *map(str, argv)]
     try:
         return int(args.run(args))
     except KeyboardInterrupt:
