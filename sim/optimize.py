@@ -167,6 +167,9 @@ class FoldEval:
     #: the first printing check its layout fails (resin on the film, features and gaps of
     #: 0.5 mm, no fusion with a neighbour), None when it passes: such a fold is never chosen
     unprintable: str | None = None
+    #: the caliper's phi (CONTRACT) of the patches ``phi`` reads as the arc they bend
+    #: (``reads_as_part``): what metrics.json's ``phi_predicted`` means everywhere
+    caliper: Mapping[Key, float] = field(default_factory=dict, compare=False, repr=False)
 
     @property
     def printable(self) -> bool:
@@ -181,9 +184,8 @@ class FoldEval:
                     "row": p.row,
                     "col": p.col,
                     "phi_design": round(p.phi, 4),
-                    "phi_predicted": (
-                        round(self.phi[p.key], 4) if np.isfinite(self.phi[p.key]) else None
-                    ),
+                    "phi_predicted": _rounded(self.caliper.get(p.key, self.phi[p.key])),
+                    **({"phi_arc": _rounded(self.phi[p.key])} if p.key in self.caliper else {}),
                     "pattern": pattern_json(p.pattern or NO_PATTERN),
                 }
                 for p in self.codes.patches
@@ -282,6 +284,11 @@ def alternative_families(calibration: Calibration, patches: list[Patch]) -> list
     return out
 
 
+def _rounded(phi: float) -> float | None:
+    """A phi reading for the summary: 4 decimals, None where the reading failed."""
+    return round(phi, 4) if np.isfinite(phi) else None
+
+
 def _distance_json(ev: FoldEval) -> dict[str, float]:
     """The history's flat figures: ``hausdorff_max_mm``, ``_mean_mm``, ``_rms_mm``."""
     return {f"hausdorff_{k}_mm": v for k, v in hausdorff_json(ev.distance).items()}
@@ -344,13 +351,16 @@ def fold_part(
     positions = result.state.positions
     L = codes.patch_size_mm
     thickness = codes.film.thickness_mm + codes.film.resin_thickness_mm
-    # each patch read as the lookup gives its pattern's phi: the arc it bends or the caliper
-    phi = {
-        p.key: read_arc(mesh, positions, p.center_mm, L, p.axis_deg, thickness)
-        if reads_as_part(p.type, p.pattern)
-        else read_patch(mesh, positions, p.center_mm, L, p.axis_deg, p.type == "dual_axis").phi
-        for p in tunable(codes)
-    }
+    # each patch read as the lookup gives its pattern's phi: the arc it bends or the caliper;
+    # the arcs' caliper readings too, for the summary (metrics.json's phi_predicted)
+    phi, caliper = {}, {}
+    for p in tunable(codes):
+        reading = read_patch(mesh, positions, p.center_mm, L, p.axis_deg, p.type == "dual_axis")
+        if reads_as_part(p.type, p.pattern):
+            phi[p.key] = read_arc(mesh, positions, p.center_mm, L, p.axis_deg, thickness)
+            caliper[p.key] = reading.phi
+        else:
+            phi[p.key] = reading.phi
     used, tris = mid_surface(mesh)
     distance = fold_distance(positions[used], tris, target[0], target[1])
     return FoldEval(
@@ -364,6 +374,7 @@ def fold_part(
         solver,
         tol=tol,
         unprintable=failed[0].detail if failed else None,
+        caliper=caliper,
     )
 
 

@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
-from shrinkfold.sim.caliper import in_coupon_square, read_patch
+from shrinkfold.sim.caliper import in_coupon_square, read_arc, read_patch
 from shrinkfold.sim.mesh import HexMesh, build_mesh, estimate_size
 from shrinkfold.sim.model import Material, build_model
 from shrinkfold.sim.output import (
@@ -47,6 +47,7 @@ from shrinkfold.clamp import ClampCurve
 from shrinkfold.codes import Codes, Patch
 from shrinkfold.errors import ShrinkfoldError, atomic_write_bytes, atomic_write_text
 from shrinkfold.layout import Layout
+from shrinkfold.lookup import reads_as_part
 from shrinkfold.profile_data import (
     FOLDING_TEMPERATURE_C,
     ShrinkProfile,
@@ -293,6 +294,8 @@ def patch_metrics(
     ``shrink_predicted`` in the fold, ``shrink_design`` what the layout assumed (the clamp
     table's lone coupon for the patch's clamp, the bare film's without one; only with a
     ``[clamp]`` table and no ``film.shrink_ratio`` override). A reading that fails is None.
+    A one-axis pattern the lookup gives as the bend in a part (``reads_as_part``) also gets
+    ``phi_arc``, the arc the patch bends (sim/caliper.py ``read_arc``).
     A bending pattern's own shrink and the neighbours' pull are what separate the two
     (docs/patterns.md, "What limits the domes")."""
     listed = [
@@ -319,6 +322,21 @@ def patch_metrics(
             "width_mm": _finite(reading.width_mm, 4),
             "shrink_predicted": _finite(shrink, 5),
         }
+        if reads_as_part(p.type, p.pattern):
+            # the lookup gave this pattern's phi as the bend in a part, the figure the loop
+            # matches and the design's arc compares with: a bend gathered under one bar reads
+            # deeper on the caliper than the same turning spread evenly
+            row["phi_arc"] = _finite(
+                read_arc(
+                    fold.mesh,
+                    fold.positions,
+                    p.center_mm,
+                    codes.patch_size_mm,
+                    p.axis_deg,
+                    codes.film.thickness_mm + codes.film.resin_thickness_mm,
+                ),
+                4,
+            )
         # the clamp table describes the calibration's film, not one codes.json gives its own R
         if clamp is not None and codes.film.shrink_ratio is None:
             edge = (p.pattern.clamp_mm if p.pattern is not None else None) or 0.0

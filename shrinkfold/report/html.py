@@ -148,11 +148,18 @@ def _patch_rows(codes: dict[str, Any], metrics: dict[str, Any] | None) -> tuple[
         key = (p["row"], p["col"])
         pattern = p.get("pattern") or {}
         pred = predicted.get(key)
-        phi_pred, diff, cls = "—", "—", ""
+        phi_pred, phi_arc, diff, cls = "—", "—", "—", ""
         shrink_design, shrink_pred = "—", "—"
         if pred is not None and pred.get("phi_predicted") is not None:
-            delta = float(pred["phi_predicted"]) - float(p["phi"])
-            phi_pred, diff = f"{pred['phi_predicted']:.3f}", f"{delta:+.3f}"
+            phi_pred = f"{pred['phi_predicted']:.3f}"
+        # Δφ against the reading the lookup gave the pattern's phi in: the arc the patch bends
+        # where metrics has one (a synthesized one-axis family), else the caliper
+        compared = pred.get("phi_arc", pred.get("phi_predicted")) if pred is not None else None
+        if pred is not None and pred.get("phi_arc") is not None:
+            phi_arc = f"{pred['phi_arc']:.3f}"
+        if compared is not None:
+            delta = float(compared) - float(p["phi"])
+            diff = f"{delta:+.3f}"
             if abs(delta) > PHI_TOLERANCE:
                 cls, off = "off", off + 1
         if pred is not None:
@@ -169,6 +176,7 @@ def _patch_rows(codes: dict[str, Any], metrics: dict[str, Any] | None) -> tuple[
                 escape(f"{pattern.get('kind', '—')} {pattern.get('side', '')}".strip()),
                 f"{p['phi']:.3f}",
                 phi_pred,
+                phi_arc,
                 diff,
                 shrink_design,
                 shrink_pred,
@@ -176,8 +184,15 @@ def _patch_rows(codes: dict[str, Any], metrics: dict[str, Any] | None) -> tuple[
         )
         classes.append(cls)
     head = ["patch (row, col)", "type", "axis °", "orientation", "pattern", "φ designed",
-            "φ predicted", "Δφ", "shrink designed", "shrink predicted"]  # fmt: skip
-    return _table(head, rows, classes), off
+            "φ predicted (caliper)", "φ predicted (arc)", "Δφ", "shrink designed",
+            "shrink predicted"]  # fmt: skip
+    explain = (
+        "<p>φ is what a caliper reads on the folded patch (depth over chord). A one-axis "
+        "pattern of the synthesized families is chosen by the arc it bends in a part, and a "
+        "bend gathered under one bar reads deeper on the caliper than the same turning spread "
+        "evenly: for those patches Δφ is taken against the arc.</p>"
+    )
+    return explain + _table(head, rows, classes), off
 
 
 def _optimization_section(folder: Path, metrics: dict[str, Any] | None) -> str:
