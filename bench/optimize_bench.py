@@ -3,7 +3,9 @@
 Each design is built as ``shrinkfold build designs/NAME.py --optimize --skip masks,report``
 would build it (in a temporary folder), and the figures come from its ``metrics.json``
 (``optimization``): the open loop's and the optimised fold's Hausdorff max and mean (mm), the
-ratio of the maxima, the loop's seconds and why it stopped. The targets (issue 7):
+ratio of the maxima, the build's final fold over the heating ramp (``hausdorff_mm``), the cut
+stretch the loop kept (sim/optimize.py ``axial_stretch``), the loop's seconds and why it
+stopped. The targets (issue 7), judged on the loop's figures:
 
 - the paper's bowl and flower: the optimised max at most half the open loop's;
 - the gentle bowl (diameter 50 mm) and the gentle cylinder (radius 12 mm): max within 2 % and
@@ -17,8 +19,8 @@ About 3 minutes on 2 cores for the four designs.
     python bench/optimize_bench.py [NAME ...] [--json]
 
 With ``--json`` the last stdout line is one JSON object: ``{"designs": [{"design",
-"open_max_mm", "open_mean_mm", "max_mm", "mean_mm", "ratio", "tolerance_mm", "seconds",
-"stop", "target", "met"}, ...], "seconds"}``.
+"open_max_mm", "open_mean_mm", "max_mm", "mean_mm", "ratio", "tolerance_mm", "final_max_mm",
+"final_mean_mm", "cut_stretch", "seconds", "stop", "target", "met"}, ...], "seconds"}``.
 """
 
 from __future__ import annotations
@@ -80,7 +82,8 @@ def run_design(name: str, folder: Path) -> dict[str, Any]:
         argv=["bench/optimize_bench.py", name],
     )
     build(ROOT / "designs" / f"{name}.py", options)
-    opt = json.loads((folder / name / "metrics.json").read_text(encoding="utf-8"))["optimization"]
+    metrics = json.loads((folder / name / "metrics.json").read_text(encoding="utf-8"))
+    opt = metrics["optimization"]
     open_loop, best = opt["open_loop"]["hausdorff_mm"], opt["optimized"]["hausdorff_mm"]
     return {
         "design": name,
@@ -90,6 +93,9 @@ def run_design(name: str, folder: Path) -> dict[str, Any]:
         "mean_mm": best["mean"],
         "ratio": round(open_loop["max"] / best["max"], 3),
         "tolerance_mm": opt["tolerance_mm"],
+        "final_max_mm": metrics["hausdorff_mm"]["max"],
+        "final_mean_mm": metrics["hausdorff_mm"]["mean"],
+        "cut_stretch": opt.get("cut_stretch"),
         "seconds": round(float(opt["seconds"]), 1),
         "stop": opt["stop"],
         "target": target.describe(),
@@ -113,14 +119,19 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{name}: building with --optimize ...", file=sys.stderr, flush=True)
             rows.append(run_design(name, Path(tmp)))
     print(
-        f"{'design':16} {'open max/mean':>14} {'optimised':>14} {'ratio':>6} {'loop s':>7}  "
-        f"{'target':28} {'met':4} stop"
+        f"{'design':16} {'open max/mean':>14} {'optimised':>14} {'ratio':>6} {'final':>14} "
+        f"{'loop s':>7}  {'target':28} {'met':4} stop"
     )
     for r in rows:
+        stretch = r["cut_stretch"]
+        cut = (
+            f" (cut {stretch['factor']:.4f} x along {stretch['axis_deg']:g} deg)" if stretch else ""
+        )
         print(
             f"{r['design']:16} {r['open_max_mm']:6.3f}/{r['open_mean_mm']:<7.3f} "
-            f"{r['max_mm']:6.3f}/{r['mean_mm']:<7.3f} {r['ratio']:5.2f}x {r['seconds']:7.1f}  "
-            f"{r['target']:28} {'yes' if r['met'] else 'no':4} {r['stop']}"
+            f"{r['max_mm']:6.3f}/{r['mean_mm']:<7.3f} {r['ratio']:5.2f}x "
+            f"{r['final_max_mm']:6.3f}/{r['final_mean_mm']:<7.3f} {r['seconds']:7.1f}  "
+            f"{r['target']:28} {'yes' if r['met'] else 'no':4} {r['stop']}{cut}"
         )
     if args.json:
         print(json.dumps({"designs": rows, "seconds": round(time.monotonic() - started, 1)}))

@@ -292,7 +292,26 @@ def _optimize(
         tolerance_mm=options.tolerance_mm,
     )
     target = (mapping.surface.vertices, mapping.surface.faces)
-    result = optimize(codes, calibration, target, settings, progress)
+
+    def remap(stretch: tuple[float, float]) -> Codes:
+        """The target mapped again with the cut stretched, its patterns assigned as above."""
+        from shrinkfold.surface.mapper import map_surface
+
+        again = map_surface(
+            mapping.surface,
+            name=mapping.name,
+            patch_size_mm=codes.patch_size_mm,
+            film=codes.film,
+            calibration=calibration,
+            record=False,
+            metric=options.clamps,
+            cut_stretch=stretch,
+        )
+        return resolve_patterns(again.codes, calibration, str(source))
+
+    # (a stretched cut is tried on one-axis parts alone, which the mapper does not clamp:
+    # resolve_patterns then attaches no clamps of the recorded mapping)
+    result = optimize(codes, calibration, target, settings, progress, remap)
     return result.codes, result
 
 

@@ -208,6 +208,11 @@ class OptimizeResult:
     history: list[dict[str, Any]] = field(default_factory=list)
     start_family: str | None = None
     families_tried: list[dict[str, Any]] = field(default_factory=list)
+    #: (factor, axis_deg) of the cut these codes were mapped with (:func:`axial_stretch`), None:
+    #: the mapper's own cut
+    cut_stretch: tuple[float, float] | None = None
+    #: the loops run on other cuts than the one kept: the cut and the max / mean they reached
+    cuts_tried: list[dict[str, Any]] = field(default_factory=list)
 
     def to_json(self) -> dict[str, Any]:
         return {
@@ -222,10 +227,52 @@ class OptimizeResult:
             "seconds": round(self.seconds, 2),
             "families_tried": self.families_tried,
             "start_family": self.start_family,
+            "cut_stretch": _stretch_json(self.cut_stretch),
+            "cuts_tried": self.cuts_tried,
             "open_loop": self.open_loop.summary(),
             "optimized": self.best.summary(),
             "history": self.history,
         }
+
+
+def _stretch_json(stretch: tuple[float, float] | None) -> dict[str, float] | None:
+    if stretch is None:
+        return None
+    return {"factor": round(stretch[0], 5), "axis_deg": round(stretch[1], 3)}
+
+
+#: A part's one-axis patches share an axis when the mean of exp(2 i axis) over them is at
+#: least this long (cos 20 deg: the axes within about 10 deg of their mean), and they are at
+#: least this share of its curved patches.
+COMMON_AXIS_RESULTANT = 0.94
+COMMON_AXIS_SHARE = 0.75
+#: The stretch is tried only when it moves the cut by more than this share.
+MIN_STRETCH = 0.002
+
+
+def axial_stretch(codes: Codes, calibration: Calibration) -> tuple[float, float] | None:
+    """(factor, axis_deg) of the cut stretch a one-axis part's loop also tries, or None.
+
+    Between its bars a one-axis pattern leaves the film bare along the folding axis, and the
+    simulator's bare film shrinks by its own fitted R (the ``[sim]`` table), while the mapper
+    sizes the cut with the calibration's R (the uncoated coupons' arc lengths): 0.9494 against
+    0.972 for the shipped calibration, so a part folds 2.3 % short along its axis. The factor
+    is their ratio, along the axis the part's one-axis patches share (None when they do not
+    share one, when they are not most of its curved patches, or when the two R agree)."""
+    curved = [p for p in codes.patches if p.type != "flat"]
+    axes = np.radians([p.axis_deg for p in curved if p.type == "one_axis"])
+    if not curved or len(axes) < COMMON_AXIS_SHARE * len(curved):
+        return None
+    mean = complex(np.mean(np.exp(2j * axes)))
+    if abs(mean) < COMMON_AXIS_RESULTANT:
+        return None
+    mapper_r = (
+        codes.film.shrink_ratio if codes.film.shrink_ratio is not None else calibration.shrink_ratio
+    )
+    factor = mapper_r / material_from_calibration(calibration, codes).shrink_ratio
+    if abs(factor - 1.0) <= MIN_STRETCH:
+        return None
+    return factor, float(np.degrees(np.angle(mean)) / 2.0) % 180.0
 
 
 def tunable(codes: Codes) -> list[Patch]:
@@ -384,12 +431,53 @@ def optimize(
     target: tuple[Array, NDArray[np.int64]],
     settings: OptimizeSettings,
     progress: Progress,
+    remap: Callable[[tuple[float, float]], Codes] | None = None,
 ) -> OptimizeResult:
     """Run the loop from ``codes`` (patterns assigned open-loop) against ``target`` (V, F) mm.
+
+    ``remap`` maps the target again with the cut stretched by (factor, axis_deg) and assigns
+    its patterns as the build does: given it, a one-axis part that the loop leaves short of the
+    tolerance is also run from the cut :func:`axial_stretch` gives, and the loop closer to the
+    target by the max distance is kept. The open loop reported stays the mapper's own.
 
     Raises:
         ShrinkfoldError: no tunable patch, or a calibration without a lookup.
     """
+    started = time.monotonic()
+    result = _loop(codes, calibration, target, settings, progress)
+    stretch = axial_stretch(codes, calibration) if remap is not None else None
+    if stretch is None or result.reached:
+        return result
+    assert remap is not None
+    label = f"the cut {stretch[0]:.4f} x along {stretch[1]:.1f} deg"
+    progress(
+        f"optimize: {label} (the simulator's film shrink along the one-axis patches' axis): "
+        f"the loop again"
+    )
+    try:
+        other = _loop(remap(stretch), calibration, target, settings, progress)
+    except ShrinkfoldError as exc:  # e.g. a stretched patch beyond the calibration
+        progress(f"optimize: {label} not taken: {exc}")
+        return replace(result, seconds=time.monotonic() - started)
+    mine: dict[str, Any] = {"cut_stretch": None, **_distance_json(result.best)}
+    theirs: dict[str, Any] = {"cut_stretch": _stretch_json(stretch), **_distance_json(other.best)}
+    if other.best.distance.max_mm < result.best.distance.max_mm:
+        keep, tried = replace(other, cut_stretch=stretch), [mine]
+    else:
+        keep, tried = result, [theirs]
+    return replace(
+        keep, open_loop=result.open_loop, seconds=time.monotonic() - started, cuts_tried=tried
+    )
+
+
+def _loop(
+    codes: Codes,
+    calibration: Calibration,
+    target: tuple[Array, NDArray[np.int64]],
+    settings: OptimizeSettings,
+    progress: Progress,
+) -> OptimizeResult:
+    """The loop of :func:`optimize` on the cut ``codes`` was mapped with."""
     started = time.monotonic()
     patches = tunable(codes)
     if not patches:

@@ -30,7 +30,7 @@ from shrinkfold.errors import ShrinkfoldError, where_patch
 from shrinkfold.rules import AREA_EPS_MM2
 from shrinkfold.surface import state
 from shrinkfold.surface.flatten import Flattening, flatten
-from shrinkfold.surface.measure import PatchReading, Sampler, read_patch
+from shrinkfold.surface.measure import PatchReading, Sampler, read_patch, stretch_matrix
 from shrinkfold.surface.mesh import TriSurface, vertex_areas, vertex_normals
 from shrinkfold.surface.metric import MetricPlan, patch_clamps, patch_scales, plan_metric
 
@@ -153,6 +153,7 @@ def map_surface(
     record: bool = True,
     units: str | None = None,
     metric: bool | None = None,
+    cut_stretch: tuple[float, float] | None = None,
 ) -> SurfaceMap:
     """Map a (raw) target surface in mm to codes.
 
@@ -167,6 +168,9 @@ def map_surface(
         metric: clamp the patches a doubly curved target needs to shrink less (:mod:`.metric`;
             needs the calibration's ``[clamp]`` table); None: as the build says
             (``--no-clamps`` turns it off).
+        cut_stretch: (f, axis_deg): the cut film also f times longer along that direction of
+            the cut (the closed loop's compensation of a one-axis part's shrink along its
+            axis, sim/optimize.py); None: the flat image scaled by 1 / R alone.
 
     Raises:
         ShrinkfoldError: invalid surface, flattening beyond tolerance, patch larger than the
@@ -192,9 +196,9 @@ def map_surface(
     # with metric control the cut is scaled by 1 / (R g): tried first, kept if any patch is
     # clamped (else the plain 1 / R layout, unchanged for developable targets)
     for gain in ([plan.gain] if metric and plan is not None and plan.gain > 1 else []) + [1.0]:
-        cut_uv = center + (flat.uv - center) / (R * gain)
+        cut_uv = center + (flat.uv - center) @ stretch_matrix(cut_stretch).T / (R * gain)
         piece = _outline(cut_uv, boundary_loop(F))
-        sampler = Sampler(flat.uv, V, F, normals, center, R * gain)
+        sampler = Sampler(flat.uv, V, F, normals, center, R * gain, cut_stretch)
         try:
             codes, readings, saddles = _codes(
                 surface.source, sampler, piece, patch_size_mm, film, calibration, R

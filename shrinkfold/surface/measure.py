@@ -43,11 +43,23 @@ MIN_INSIDE_FRACTION: Final = 0.4
 UMBILIC_RATIO: Final = 0.15
 
 
+def stretch_matrix(stretch: tuple[float, float] | None) -> NDArray[np.float64]:
+    """(2, 2) I + (f - 1) a a^T: lengths along the unit axis a (``stretch`` = (f, axis degrees
+    from +x)) times f, across it unchanged; the identity for None."""
+    if stretch is None:
+        return np.eye(2)
+    factor, axis_deg = stretch
+    a = np.array([math.cos(math.radians(axis_deg)), math.sin(math.radians(axis_deg))])
+    return np.eye(2) + (factor - 1.0) * np.outer(a, a)
+
+
 class Sampler:
     """Points of the target at positions of the cut film.
 
     A cut-film point p maps to the flat image at target size q = c + R (p - c), which lies in one
     triangle of the flattened mesh; its barycentric coordinates there give the target point.
+    With a ``stretch`` (f, axis) the cut is also f times longer along the axis: q = c + R (I +
+    (1 / f - 1) a a^T) (p - c), a the axis's unit vector.
 
     Args:
         uv: (n, 2) float64 flat image of the target vertices (mm, target size, aligned).
@@ -56,6 +68,7 @@ class Sampler:
         normals: (n, 3) float64 unit vertex normals (the film's +z side).
         center: (2,) float64 the fixed point c of the shrink compensation (mm).
         shrink_ratio: R.
+        stretch: (f, axis_deg) or None: the cut's extra stretch along a direction of the cut.
     """
 
     def __init__(
@@ -66,11 +79,14 @@ class Sampler:
         normals: NDArray[np.float64],
         center: NDArray[np.float64],
         shrink_ratio: float,
+        stretch: tuple[float, float] | None = None,
     ) -> None:
         from scipy.spatial import cKDTree
 
         self.uv, self.vertices, self.faces, self.normals = uv, vertices, faces, normals
         self.center, self.R = np.asarray(center, dtype=np.float64), float(shrink_ratio)
+        #: (2, 2) cut offsets -> flat offsets at target size
+        self.to_flat_matrix = self.R * np.linalg.inv(stretch_matrix(stretch))
         tri = uv[faces]
         self._a = tri[:, 0]
         self._m = np.linalg.inv(np.stack([tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]], -1))
@@ -79,7 +95,7 @@ class Sampler:
 
     def to_flat(self, cut: NDArray[np.float64]) -> NDArray[np.float64]:
         """(k, 2) cut-film points -> (k, 2) flat image at target size."""
-        return self.center + self.R * (cut - self.center)
+        return self.center + (cut - self.center) @ self.to_flat_matrix.T
 
     def sample(
         self, cut: NDArray[np.float64]

@@ -219,19 +219,27 @@ def test_the_optimize_benchmark_reports_the_loop_against_the_issue_targets() -> 
     import sys
 
     run = subprocess.run(
-        [sys.executable, "bench/optimize_bench.py", "bowl", "--json"],
+        [sys.executable, "bench/optimize_bench.py", "bowl", "gentle_cylinder", "--json"],
         cwd=ROOT,
         capture_output=True,
         text=True,
         timeout=900,
     )
     assert run.returncode == 0, run.stderr
-    (row,) = json.loads(run.stdout.strip().splitlines()[-1])["designs"]
-    assert row["design"] == "bowl" and row["stop"]
-    assert row["max_mm"] <= row["open_max_mm"]
-    assert row["ratio"] == round(row["open_max_mm"] / row["max_mm"], 3)
-    assert row["met"] == (2 * row["max_mm"] <= row["open_max_mm"])
+    bowl, cylinder = json.loads(run.stdout.strip().splitlines()[-1])["designs"]
+    assert bowl["design"] == "bowl" and bowl["stop"]
+    assert bowl["max_mm"] <= bowl["open_max_mm"]
+    assert bowl["ratio"] == round(bowl["open_max_mm"] / bowl["max_mm"], 3)
+    assert bowl["met"] == (2 * bowl["max_mm"] <= bowl["open_max_mm"])
     assert "bowl" in run.stdout.splitlines()[1]  # the table's row
+    # issue 7's gentle cylinder (radius 12 mm): max within 2 %, mean within 0.5 % of the
+    # diameter, reached from the cut stretched along the axis (test_axial_stretch_* below)
+    assert cylinder["design"] == "gentle_cylinder" and cylinder["tolerance_mm"] == 0.48
+    assert cylinder["met"] == (cylinder["max_mm"] <= 0.48 and cylinder["mean_mm"] <= 0.12)
+    assert cylinder["met"], cylinder
+    assert cylinder["stop"] == "tolerance reached"
+    assert cylinder["final_max_mm"] <= 0.48 and cylinder["final_mean_mm"] <= 0.12  # the build's
+    assert cylinder["cut_stretch"]["axis_deg"] == pytest.approx(30.0, abs=0.01)
 
 
 def test_family_alternatives_are_the_other_covering_families(small_bowl) -> None:  # type: ignore[no-untyped-def]
@@ -563,3 +571,29 @@ def test_realignment_holds_what_its_probes_barely_hold(monkeypatch) -> None:  # 
     free = realignment(a, bump[None], target)[:, 0]
     assert np.abs(free).max() > 5.0  # mm (or rad) per unit of the bump
     assert np.abs(held).max() < 0.5
+
+
+def _mapped(design: str) -> tuple[Codes, object]:
+    _, codes = load_source(ROOT / "designs" / f"{design}.py", BuildOptions())
+    calibration, _ = resolve_calibration(codes, None)
+    return resolve_patterns(codes, calibration, design), calibration
+
+
+def test_axial_stretch_is_the_ratio_of_the_two_shrinks_along_the_common_axis(full_bowl) -> None:  # type: ignore[no-untyped-def]
+    from shrinkfold.sim.optimize import axial_stretch
+    from shrinkfold.sim.stage import material_from_calibration
+
+    codes, calibration = _mapped("gentle_cylinder")
+    stretch = axial_stretch(codes, calibration)  # type: ignore[arg-type]
+    simulated = material_from_calibration(calibration, codes).shrink_ratio  # type: ignore[arg-type]
+    assert simulated < calibration.shrink_ratio  # type: ignore[attr-defined]
+    assert stretch is not None
+    assert stretch[0] == pytest.approx(calibration.shrink_ratio / simulated, rel=1e-12)  # type: ignore[attr-defined]
+    assert stretch[1] == pytest.approx(30.0, abs=0.01)  # the mapped axes: 30.0015
+    # a cut sized with the simulator's own R needs none
+    same = replace(codes, film=replace(codes.film, shrink_ratio=simulated))
+    assert axial_stretch(same, calibration) is None  # type: ignore[arg-type]
+    # domes (dual-axis) and the flower's petals (one-axis, radial axes) have no common axis
+    assert axial_stretch(full_bowl[0], full_bowl[1]) is None
+    flower, calibration = _mapped("flower")
+    assert axial_stretch(flower, calibration) is None  # type: ignore[arg-type]

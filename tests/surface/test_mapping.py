@@ -137,3 +137,51 @@ def test_shrink_compensation_scales_the_cut_film_by_one_over_r() -> None:
     assert np.allclose(w, np.ptp(m.flat.uv, axis=0) / (R * m.gain), rtol=1e-9)
     # the flat image sits on the target's xy projection
     assert m.flat.rms_to_projection_mm < 1.0
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    st.floats(0.9, 1.1),
+    st.floats(-180.0, 180.0),
+    st.lists(st.tuples(st.floats(-30, 30), st.floats(-30, 30)), min_size=1, max_size=8),
+)
+def test_stretch_matrix_stretches_along_its_axis_alone(
+    factor: float, axis_deg: float, points: list[tuple[float, float]]
+) -> None:
+    from shrinkfold.surface.measure import stretch_matrix
+
+    S = stretch_matrix((factor, axis_deg))
+    a = np.array([math.cos(math.radians(axis_deg)), math.sin(math.radians(axis_deg))])
+    across = np.array([-a[1], a[0]])
+    assert np.allclose(S @ a, factor * a) and np.allclose(S @ across, across)
+    assert np.allclose(S, S.T) and np.array_equal(stretch_matrix(None), np.eye(2))
+    # the sampler maps a stretched cut back onto the flat image it was made from
+    m = _map(plane())
+    from shrinkfold.surface.measure import Sampler
+
+    c = np.array([1.5, -2.0])
+    uv = np.asarray(points)
+    cut = c + (uv - c) @ S.T / R
+    sampler = Sampler(
+        m.flat.uv, m.surface.vertices, m.surface.faces, m.flat.uv, c, R, (factor, axis_deg)
+    )
+    assert np.allclose(sampler.to_flat(cut), uv, atol=1e-9)
+
+
+def test_a_stretched_cut_is_longer_along_its_axis_and_reads_the_same_bend() -> None:
+    plain = _map(cylinder(12.0, 30.0))
+    factor = 1.024
+    m = map_surface(
+        cylinder(12.0, 30.0), name="t", patch_size_mm=10.0, record=False, cut_stretch=(factor, 30.0)
+    )
+    a = np.array([math.cos(math.radians(30.0)), math.sin(math.radians(30.0))])
+    across = np.array([-a[1], a[0]])
+    for direction, expected in ((a, factor), (across, 1.0)):
+        assert np.ptp(m.cut_uv @ direction) == pytest.approx(
+            expected * np.ptp(plain.cut_uv @ direction), rel=1e-9
+        )
+    # the bend across the axis is read over the same chord of the target: the same phi
+    expected = caliper_one_axis(12.0, 10.0, R, 0.3 + 0.1)
+    for p in m.codes.patches:
+        assert p.type == "one_axis" and abs(math.remainder(p.axis_deg - 30.0, 180.0)) < 1.5, p
+        assert p.phi == pytest.approx(expected, rel=0.02), p
