@@ -14,7 +14,8 @@ stopped. The targets (issue 7), judged on the loop's figures:
   44.8 mm for the cylinder's strip).
 
 The time target (a 50 mm part in at most 2 minutes on 2 cores) is the gentle bowl's row.
-About 3 minutes on 2 cores for the four designs.
+About 3.5 minutes on 2 cores for the four designs (the gentle cylinder runs its loop twice,
+from the mapper's cut and from the cut stretched along its axis).
 
     python bench/optimize_bench.py [NAME ...] [--json]
 

@@ -6,6 +6,11 @@ bars would be 0.27 mm wide, under the 0.5 mm MIP-SL minimum. The pattern lookup
 30 deg makes the grid clip the rim patches of the rotated strip.
 
 Same geometry as ``cylinder.py``, only the defaults differ.
+
+``shrinkfold build designs/gentle_cylinder.py --optimize --tolerance-mm 0.48`` folds it within
+issue 7's targets (max 0.459, mean 0.075 mm against 0.48 and 0.12: 2 % and 0.5 % of the
+diameter); the closed loop does it from a cut stretched along the axis by the ratio of the
+calibration's R to the simulator's (docs/inverse-design.md, session 17).
 """
 
 from __future__ import annotations

@@ -292,9 +292,11 @@ def _optimize(
         tolerance_mm=options.tolerance_mm,
     )
     target = (mapping.surface.vertices, mapping.surface.faces)
+    stretched: dict[tuple[float, float], Any] = {}
 
     def remap(stretch: tuple[float, float]) -> Codes:
-        """The target mapped again with the cut stretched, its patterns assigned as above."""
+        """The target mapped again with the cut stretched, its patterns assigned as above
+        (the mapper's calibration, unscaled, as for the first mapping)."""
         from shrinkfold.surface.mapper import map_surface
 
         again = map_surface(
@@ -302,16 +304,22 @@ def _optimize(
             name=mapping.name,
             patch_size_mm=codes.patch_size_mm,
             film=codes.film,
-            calibration=calibration,
             record=False,
             metric=options.clamps,
             cut_stretch=stretch,
         )
+        if again.clamps:  # resolve_patterns would attach the recorded mapping's clamps
+            raise ShrinkfoldError("the stretched cut asks for clamps")
+        stretched[stretch] = again
         return resolve_patterns(again.codes, calibration, str(source))
 
-    # (a stretched cut is tried on one-axis parts alone, which the mapper does not clamp:
-    # resolve_patterns then attaches no clamps of the recorded mapping)
     result = optimize(codes, calibration, target, settings, progress, remap)
+    if result.cut_stretch is not None:
+        # the kept codes are the stretched cut's: its mapping is the one the build's flattening
+        # figures, distortion picture and saddle notes describe
+        from shrinkfold.surface import state
+
+        state.record(stretched[result.cut_stretch])
     return result.codes, result
 
 

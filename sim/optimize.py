@@ -212,6 +212,8 @@ class OptimizeResult:
     #: the mapper's own cut
     cut_stretch: tuple[float, float] | None = None
     #: the loops run on other cuts than the one kept: the cut and the max / mean they reached
+    #: (or why the cut was not mapped); ``history``, ``start_family`` and ``families_tried``
+    #: are the kept cut's loop's, ``open_loop`` the mapper's own cut's
     cuts_tried: list[dict[str, Any]] = field(default_factory=list)
 
     def to_json(self) -> dict[str, Any]:
@@ -258,11 +260,14 @@ def axial_stretch(codes: Codes, calibration: Calibration) -> tuple[float, float]
     sizes the cut with the calibration's R (the uncoated coupons' arc lengths): 0.9494 against
     0.972 for the shipped calibration, so a part folds 2.3 % short along its axis. The factor
     is their ratio, along the axis the part's one-axis patches share (None when they do not
-    share one, when they are not most of its curved patches, or when the two R agree)."""
+    share one, when they are not most of its curved patches, when a patch carries a clamp, or
+    when the two R agree)."""
     curved = [p for p in codes.patches if p.type != "flat"]
     axes = np.radians([p.axis_deg for p in curved if p.type == "one_axis"])
     if not curved or len(axes) < COMMON_AXIS_SHARE * len(curved):
         return None
+    if any(p.pattern is not None and p.pattern.clamp_mm for p in codes.patches):
+        return None  # metric control's clamps belong to the mapper's own cut and grid
     mean = complex(np.mean(np.exp(2j * axes)))
     if abs(mean) < COMMON_AXIS_RESULTANT:
         return None
@@ -458,7 +463,8 @@ def optimize(
         other = _loop(remap(stretch), calibration, target, settings, progress)
     except ShrinkfoldError as exc:  # e.g. a stretched patch beyond the calibration
         progress(f"optimize: {label} not taken: {exc}")
-        return replace(result, seconds=time.monotonic() - started)
+        failed = {"cut_stretch": _stretch_json(stretch), "error": str(exc)}
+        return replace(result, seconds=time.monotonic() - started, cuts_tried=[failed])
     mine: dict[str, Any] = {"cut_stretch": None, **_distance_json(result.best)}
     theirs: dict[str, Any] = {"cut_stretch": _stretch_json(stretch), **_distance_json(other.best)}
     if other.best.distance.max_mm < result.best.distance.max_mm:

@@ -8,7 +8,9 @@
    area-weighted centroid of the target's xy projection
    (``cut = c + (uv - c) / R``). Everything downstream (outline, patch grid, L, layout) is in
    cut-film coordinates; only the scale about ``c`` separates them from the target's projection.
-   R is ``film.shrink_ratio`` when the design or codes set it, else the calibration's.
+   R is ``film.shrink_ratio`` when the design or codes set it, else the calibration's. The
+   closed loop may also stretch the cut along one direction (``cut_stretch``: ``cut = c + S (uv
+   - c) / R``, S = I + (f - 1) a a^T; sim/optimize.py ``axial_stretch``).
 4. the patch grid of size L on the cut film (CONTRACT), each patch read by :mod:`.measure`.
 """
 
@@ -56,6 +58,8 @@ class SurfaceMap:
         cut_uv: (n, 2) float64 the cut-film position of every target vertex (mm).
         center: (2,) the fixed point of the shrink compensation (mm).
         shrink_ratio: R used.
+        cut_stretch: (f, axis_deg) the cut was also stretched by along that direction, or
+            None (the closed loop's second cut, sim/optimize.py ``axial_stretch``).
         readings: per patch (row, col) what the rule read.
         saddles: patches coded by their dominant axis only.
         seconds: time from the validated surface to the codes.
@@ -79,6 +83,7 @@ class SurfaceMap:
     metric: MetricPlan | None = None
     clamps: dict[tuple[int, int], float] = field(default_factory=dict)
     unclamped: MetricPlan | None = None
+    cut_stretch: tuple[float, float] | None = None
 
     @property
     def gain(self) -> float:
@@ -232,6 +237,7 @@ def map_surface(
         metric=plan if clamps else None,
         clamps=clamps,
         unclamped=unclamped,
+        cut_stretch=cut_stretch,
     )
     if record:
         state.record(result)

@@ -108,12 +108,17 @@ def surface_checks(m: SurfaceMap | None = None) -> list[Check]:
     if m is None:
         return []
     d = m.flat.distortion.summary()
+    stretched = (
+        ""
+        if m.cut_stretch is None
+        else f", then stretched {m.cut_stretch[0]:.4f} x along {m.cut_stretch[1]:.1f} deg"
+    )
     out = [
         Check(
             "flattening",
             True,
             f"{m.flat.distortion.describe()}; rigid fit to the xy projection RMS "
-            f"{m.flat.rms_to_projection_mm:.2f} mm; cut film = flat / (R g), "
+            f"{m.flat.rms_to_projection_mm:.2f} mm; cut film = flat / (R g){stretched}, "
             f"R {m.shrink_ratio:.4f}, g {m.gain:.4f} ({len(m.clamps)} clamped patches)"
             f" (stretch within max {100 * _max_stretch():g} %: {100 * d['stretch_max']:.2f} %)",
         )

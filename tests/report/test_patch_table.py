@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from typing import Any
 
 from shrinkfold.report.html import PHI_TOLERANCE, _patch_rows
@@ -40,9 +41,15 @@ def test_the_difference_is_taken_against_the_arc_where_there_is_one() -> None:
     }  # fmt: skip
     table, n_off = _patch_rows(_codes(0.145, 0.240, 0.145), metrics)
     assert n_off == 2
-    rows = table.split("<tr")[2:]  # after the header
-    assert 'class="off"' not in rows[0] and "+0.001" in rows[0]
-    assert f"{0.145 + off:.3f}" in rows[0] and "0.146" in rows[0]
-    assert 'class="off"' in rows[1] and f"+{off:.3f}" in rows[1] and "—" in rows[1]
-    assert 'class="off"' in rows[2] and f"-{off:.3f}" in rows[2]
-    assert "φ predicted (arc)" in table and "φ predicted (caliper)" in table
+    head = re.findall(r"<th>(.*?)</th>", table)
+    rows = [re.findall(r"<td>(.*?)</td>", row) for row in table.split("<tr")[2:]]
+    marked = ['class="off"' in row for row in table.split("<tr")[2:]]
+    caliper, arc, diff = (
+        head.index(h) for h in ("φ predicted (caliper)", "φ predicted (arc)", "Δφ")
+    )
+    assert [(r[caliper], r[arc], r[diff]) for r in rows] == [
+        (f"{0.145 + off:.3f}", "0.146", "+0.001"),
+        (f"{0.240 + off:.3f}", "—", f"+{off:.3f}"),
+        ("0.145", f"{0.145 - off:.3f}", f"-{off:.3f}"),
+    ]
+    assert marked == [False, True, True]

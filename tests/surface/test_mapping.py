@@ -139,6 +139,14 @@ def test_shrink_compensation_scales_the_cut_film_by_one_over_r() -> None:
     assert m.flat.rms_to_projection_mm < 1.0
 
 
+def _up(surface: TriSurface) -> np.ndarray:
+    return np.tile([0.0, 0.0, 1.0], (len(surface.vertices), 1))
+
+
+_PLANE = plane()
+_PLANE_SAMPLER_ARGS = (_PLANE.vertices[:, :2], _PLANE.vertices, _PLANE.faces, _up(_PLANE))
+
+
 @settings(max_examples=25, deadline=None)
 @given(
     st.floats(0.9, 1.1),
@@ -156,19 +164,18 @@ def test_stretch_matrix_stretches_along_its_axis_alone(
     assert np.allclose(S @ a, factor * a) and np.allclose(S @ across, across)
     assert np.allclose(S, S.T) and np.array_equal(stretch_matrix(None), np.eye(2))
     # the sampler maps a stretched cut back onto the flat image it was made from
-    m = _map(plane())
     from shrinkfold.surface.measure import Sampler
 
     c = np.array([1.5, -2.0])
     uv = np.asarray(points)
     cut = c + (uv - c) @ S.T / R
-    sampler = Sampler(
-        m.flat.uv, m.surface.vertices, m.surface.faces, m.flat.uv, c, R, (factor, axis_deg)
-    )
+    sampler = Sampler(*_PLANE_SAMPLER_ARGS, c, R, (factor, axis_deg))
     assert np.allclose(sampler.to_flat(cut), uv, atol=1e-9)
 
 
 def test_a_stretched_cut_is_longer_along_its_axis_and_reads_the_same_bend() -> None:
+    """The mapper's stretched cut (``cut_uv``) is the flat image stretched along the axis, and
+    its sampler maps every cut vertex back onto the flat image."""
     plain = _map(cylinder(12.0, 30.0))
     factor = 1.024
     m = map_surface(
@@ -176,6 +183,15 @@ def test_a_stretched_cut_is_longer_along_its_axis_and_reads_the_same_bend() -> N
     )
     a = np.array([math.cos(math.radians(30.0)), math.sin(math.radians(30.0))])
     across = np.array([-a[1], a[0]])
+    S = np.eye(2) + (factor - 1.0) * np.outer(a, a)
+    assert np.allclose(m.cut_uv, m.center + (m.flat.uv - m.center) @ S.T / R, atol=1e-9)
+    assert m.cut_stretch == (factor, 30.0) and plain.cut_stretch is None
+    from shrinkfold.surface.measure import Sampler
+
+    sampler = Sampler(
+        m.flat.uv, m.surface.vertices, m.surface.faces, _up(m.surface), m.center, R, (factor, 30.0)
+    )
+    assert np.allclose(sampler.to_flat(m.cut_uv), m.flat.uv, atol=1e-9)
     for direction, expected in ((a, factor), (across, 1.0)):
         assert np.ptp(m.cut_uv @ direction) == pytest.approx(
             expected * np.ptp(plain.cut_uv @ direction), rel=1e-9
