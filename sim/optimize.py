@@ -69,6 +69,8 @@ from shrinkfold.sim.stage import (
     error_map_png,
     hausdorff_json,
     material_from_calibration,
+    part_arc,
+    rounded_reading,
 )
 
 from shrinkfold.calibration import Calibration
@@ -184,8 +186,12 @@ class FoldEval:
                     "row": p.row,
                     "col": p.col,
                     "phi_design": round(p.phi, 4),
-                    "phi_predicted": _rounded(self.caliper.get(p.key, self.phi[p.key])),
-                    **({"phi_arc": _rounded(self.phi[p.key])} if p.key in self.caliper else {}),
+                    "phi_predicted": rounded_reading(self.caliper.get(p.key, self.phi[p.key])),
+                    **(
+                        {"phi_arc": rounded_reading(self.phi[p.key])}
+                        if p.key in self.caliper
+                        else {}
+                    ),
                     "pattern": pattern_json(p.pattern or NO_PATTERN),
                 }
                 for p in self.codes.patches
@@ -336,11 +342,6 @@ def alternative_families(calibration: Calibration, patches: list[Patch]) -> list
     return out
 
 
-def _rounded(phi: float) -> float | None:
-    """A phi reading for the summary: 4 decimals, None where the reading failed."""
-    return round(phi, 4) if np.isfinite(phi) else None
-
-
 def _distance_json(ev: FoldEval) -> dict[str, float]:
     """The history's flat figures: ``hausdorff_max_mm``, ``_mean_mm``, ``_rms_mm``."""
     return {f"hausdorff_{k}_mm": v for k, v in hausdorff_json(ev.distance).items()}
@@ -376,7 +377,7 @@ def fold_part(
     """Solve the whole part at the folding temperature and measure it against the target
     (to ``tol``, default the settings' ``trial_tol``)."""
     tol = settings.trial_tol if tol is None else tol
-    from shrinkfold.sim.caliper import read_arc, read_patch
+    from shrinkfold.sim.caliper import read_patch
 
     layout = layout_from_codes(codes)
     failed = [
@@ -402,17 +403,15 @@ def fold_part(
     )
     positions = result.state.positions
     L = codes.patch_size_mm
-    thickness = codes.film.thickness_mm + codes.film.resin_thickness_mm
     # each patch read as the lookup gives its pattern's phi: the arc it bends or the caliper;
     # the arcs' caliper readings too, for the summary (metrics.json's phi_predicted)
     phi, caliper = {}, {}
     for p in tunable(codes):
         reading = read_patch(mesh, positions, p.center_mm, L, p.axis_deg, p.type == "dual_axis")
-        if reads_as_part(p.type, p.pattern):
-            phi[p.key] = read_arc(mesh, positions, p.center_mm, L, p.axis_deg, thickness)
+        arc = part_arc(mesh, positions, codes, p)
+        phi[p.key] = reading.phi if arc is None else arc
+        if arc is not None:
             caliper[p.key] = reading.phi
-        else:
-            phi[p.key] = reading.phi
     used, tris = mid_surface(mesh)
     distance = fold_distance(positions[used], tris, target[0], target[1])
     return FoldEval(

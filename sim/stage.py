@@ -282,9 +282,22 @@ def patch_shrinks(fold: Fold, patches: list[Patch], patch_size_mm: float) -> lis
     return out
 
 
-def _finite(value: float, digits: int) -> float | None:
+def rounded_reading(value: float, digits: int = 4) -> float | None:
     """``value`` rounded, or None (JSON null) where the reading failed (NaN)."""
     return round(value, digits) if math.isfinite(value) else None
+
+
+def part_arc(mesh: HexMesh, positions: Array, codes: Codes, patch: Patch) -> float | None:
+    """The arc ``patch`` bends (its phi, sim/caliper.py ``read_arc``) where the lookup gives
+    its pattern's phi as the bend in a part (``reads_as_part``: the synthesized one-axis
+    families), else None: the figure the loop matches and the design's arc compares with, where
+    a bend gathered under one bar reads deeper on the caliper than the same turning spread."""
+    if not reads_as_part(patch.type, patch.pattern):
+        return None
+    thickness = codes.film.thickness_mm + codes.film.resin_thickness_mm
+    return read_arc(
+        mesh, positions, patch.center_mm, codes.patch_size_mm, patch.axis_deg, thickness
+    )
 
 
 def patch_metrics(
@@ -317,26 +330,14 @@ def patch_metrics(
             "col": p.col,
             "type": p.type,
             "phi_design": round(p.phi, 4),
-            "phi_predicted": _finite(reading.phi, 4),
-            "depth_mm": _finite(reading.depth_mm, 4),
-            "width_mm": _finite(reading.width_mm, 4),
-            "shrink_predicted": _finite(shrink, 5),
+            "phi_predicted": rounded_reading(reading.phi, 4),
+            "depth_mm": rounded_reading(reading.depth_mm, 4),
+            "width_mm": rounded_reading(reading.width_mm, 4),
+            "shrink_predicted": rounded_reading(shrink, 5),
         }
-        if reads_as_part(p.type, p.pattern):
-            # the lookup gave this pattern's phi as the bend in a part, the figure the loop
-            # matches and the design's arc compares with: a bend gathered under one bar reads
-            # deeper on the caliper than the same turning spread evenly
-            row["phi_arc"] = _finite(
-                read_arc(
-                    fold.mesh,
-                    fold.positions,
-                    p.center_mm,
-                    codes.patch_size_mm,
-                    p.axis_deg,
-                    codes.film.thickness_mm + codes.film.resin_thickness_mm,
-                ),
-                4,
-            )
+        arc = part_arc(fold.mesh, fold.positions, codes, p)
+        if arc is not None:
+            row["phi_arc"] = rounded_reading(arc)
         # the clamp table describes the calibration's film, not one codes.json gives its own R
         if clamp is not None and codes.film.shrink_ratio is None:
             edge = (p.pattern.clamp_mm if p.pattern is not None else None) or 0.0

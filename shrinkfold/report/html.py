@@ -150,13 +150,14 @@ def _patch_rows(codes: dict[str, Any], metrics: dict[str, Any] | None) -> tuple[
         pred = predicted.get(key)
         phi_pred, phi_arc, diff, cls = "—", "—", "—", ""
         shrink_design, shrink_pred = "—", "—"
-        if pred is not None and pred.get("phi_predicted") is not None:
-            phi_pred = f"{pred['phi_predicted']:.3f}"
+        caliper, arc = (pred or {}).get("phi_predicted"), (pred or {}).get("phi_arc")
+        if caliper is not None:
+            phi_pred = f"{caliper:.3f}"
+        if arc is not None:
+            phi_arc = f"{arc:.3f}"
         # Δφ against the reading the lookup gave the pattern's phi in: the arc the patch bends
         # where metrics has one (a synthesized one-axis family), else the caliper
-        compared = pred.get("phi_arc", pred.get("phi_predicted")) if pred is not None else None
-        if pred is not None and pred.get("phi_arc") is not None:
-            phi_arc = f"{pred['phi_arc']:.3f}"
+        compared = arc if pred is not None and "phi_arc" in pred else caliper
         if compared is not None:
             delta = float(compared) - float(p["phi"])
             diff = f"{delta:+.3f}"
