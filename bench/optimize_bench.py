@@ -21,7 +21,8 @@ from the mapper's cut and from the cut stretched along its axis).
 
 With ``--json`` the last stdout line is one JSON object: ``{"designs": [{"design",
 "open_max_mm", "open_mean_mm", "max_mm", "mean_mm", "ratio", "tolerance_mm", "final_max_mm",
-"final_mean_mm", "cut_stretch", "seconds", "stop", "target", "met"}, ...], "seconds"}``.
+"final_mean_mm", "cut_stretch", "cut_flattening", "seconds", "stop", "target", "met"}, ...],
+"seconds"}``.
 """
 
 from __future__ import annotations
@@ -97,6 +98,7 @@ def run_design(name: str, folder: Path) -> dict[str, Any]:
         "final_max_mm": metrics["hausdorff_mm"]["max"],
         "final_mean_mm": metrics["hausdorff_mm"]["mean"],
         "cut_stretch": opt.get("cut_stretch"),
+        "cut_flattening": opt.get("cut_flattening"),
         "seconds": round(float(opt["seconds"]), 1),
         "stop": opt["stop"],
         "target": target.describe(),
@@ -124,9 +126,13 @@ def main(argv: list[str] | None = None) -> int:
         f"{'loop s':>7}  {'target':28} {'met':4} stop"
     )
     for r in rows:
-        stretch = r["cut_stretch"]
+        stretch, flattening = r["cut_stretch"], r["cut_flattening"]
         cut = (
-            f" (cut {stretch['factor']:.4f} x along {stretch['axis_deg']:g} deg)" if stretch else ""
+            f" (cut {stretch['factor']:.4f} x along {stretch['axis_deg']:g} deg)"
+            if stretch
+            else f" (cut from the {flattening} flattening)"
+            if flattening
+            else ""
         )
         print(
             f"{r['design']:16} {r['open_max_mm']:6.3f}/{r['open_mean_mm']:<7.3f} "

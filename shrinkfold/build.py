@@ -17,7 +17,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from importlib import metadata
 from pathlib import Path
-from typing import Any, Final
+from typing import TYPE_CHECKING, Any, Final
 
 from shrinkfold.calibration import Calibration, assign_patterns, load_calibration
 from shrinkfold.checks import Check, first_failure, layout_checks, summary
@@ -42,6 +42,9 @@ from shrinkfold.layout import (
 
 SURFACE_SUFFIXES: Final = (".stl", ".obj", ".ply", ".step", ".stp", ".brep")
 SKIPPABLE: Final = ("sim", "masks", "report")
+
+if TYPE_CHECKING:
+    from shrinkfold.surface.mapper import SurfaceMap
 
 
 @dataclass
@@ -285,18 +288,18 @@ def _optimize(
             f"--optimize: {source} gives no target surface (a codes-only source); "
             f"optimisation needs a surface to fold toward"
         )
-    from shrinkfold.sim.optimize import OptimizeSettings, optimize
+    from shrinkfold.sim.optimize import Cut, OptimizeSettings, optimize
 
     settings = OptimizeSettings(
         element_mm=options.element_mm or OptimizeSettings.element_mm,
         tolerance_mm=options.tolerance_mm,
     )
     target = (mapping.surface.vertices, mapping.surface.faces)
-    stretched: dict[tuple[float, float], Any] = {}
+    remapped: dict[Cut, Any] = {}
 
-    def remap(stretch: tuple[float, float]) -> Codes:
-        """The target mapped again with the cut stretched, its patterns assigned as above
-        (the mapper's calibration, unscaled, as for the first mapping)."""
+    def remap(cut: Cut) -> Codes:
+        """The target mapped again with another cut, its patterns (and clamps) assigned as
+        above (the mapper's calibration, unscaled, as for the first mapping)."""
         from shrinkfold.surface.mapper import map_surface
 
         again = map_surface(
@@ -306,20 +309,22 @@ def _optimize(
             film=codes.film,
             record=False,
             metric=options.clamps,
-            cut_stretch=stretch,
+            cut_stretch=cut.stretch,
+            within_reach=cut.within_reach,
         )
-        if again.clamps:  # resolve_patterns would attach the recorded mapping's clamps
+        if cut.stretch is not None and again.clamps:
             raise ShrinkfoldError("the stretched cut asks for clamps")
-        stretched[stretch] = again
-        return resolve_patterns(again.codes, calibration, str(source))
+        remapped[cut] = again
+        return resolve_patterns(again.codes, calibration, str(source), again)
 
-    result = optimize(codes, calibration, target, settings, progress, remap)
-    if result.cut_stretch is not None:
-        # the kept codes are the stretched cut's: its mapping is the one the build's flattening
-        # figures, distortion picture and saddle notes describe
+    dome = mapping.flat.scale_band > 1.0
+    result = optimize(codes, calibration, target, settings, progress, remap, dome)
+    if result.cut is not None:
+        # the kept codes are the other cut's: its mapping is the one the build's flattening
+        # figures, distortion picture, clamp checks and saddle notes describe
         from shrinkfold.surface import state
 
-        state.record(stretched[result.cut_stretch])
+        state.record(remapped[result.cut])
     return result.codes, result
 
 
@@ -348,16 +353,18 @@ def provenance(source: Path, options: BuildOptions, calibration: Calibration) ->
     }
 
 
-def resolve_patterns(codes: Codes, calibration: Calibration, source: str) -> Codes:
+def resolve_patterns(
+    codes: Codes, calibration: Calibration, source: str, mapping: SurfaceMap | None = None
+) -> Codes:
     """Every missing pattern chosen from phi (the calibration's lookup), and those of clipped
     patches moved onto the film the outline keeps; explicit patterns stay as written. For a
     surface source, the metric control's two-sided clamps (docs/patterns.md) join the chosen
-    patterns."""
+    patterns: ``mapping``'s (default the build's current one)."""
     from shrinkfold.surface.mapper import current
 
     chosen = [p.key for p in codes.patches if p.pattern is None]
     codes = place_on_film(phase_lines(assign_patterns(codes, calibration, source), chosen), chosen)
-    mapping = current()
+    mapping = mapping or current()
     if mapping is None or not mapping.clamps:
         return codes
     # metric control's clamps (surface sources only) join the patterns the lookup chose

@@ -27,8 +27,10 @@ r_p = phi_p(fold) - phi_design_p read by the caliper on the folded part:
   one of all folds the loop made that is closest to the target by the max distance.
 
 Every solve is at the folding temperature, warm-started from the last accepted fold (positions
-moved to the new mesh by their rest position); the build then folds the chosen codes over the
-whole heating ramp, as for any design.
+moved to the new mesh by their rest position); the open loop is folded both from flat and over
+the build's heating ramp (:func:`ramp_start`), the ramp's fold being the open loop reported, and
+the build then folds the chosen codes over the whole heating ramp, as for any design. A loop
+short of its tolerance may run again from a second cut (:func:`optimize`).
 """
 
 from __future__ import annotations
@@ -65,9 +67,11 @@ from shrinkfold.sim.solver import (
     State,
 )
 from shrinkfold.sim.stage import (
+    SimSettings,
     align_rigid,
     error_map_png,
     hausdorff_json,
+    material_at,
     material_from_calibration,
     part_arc,
     rounded_reading,
@@ -85,6 +89,7 @@ from shrinkfold.codes import NO_PATTERN, Codes, Patch, pattern_json
 from shrinkfold.errors import ShrinkfoldError, atomic_write_bytes, atomic_write_text
 from shrinkfold.layout import attach_clamps, layout_from_codes, phase_lines, place_on_film
 from shrinkfold.lookup import reads_as_part
+from shrinkfold.profile_data import shrink_profile
 from shrinkfold.rules import MIN_FEATURE_MM
 
 Array = NDArray[np.float64]
@@ -214,9 +219,8 @@ class OptimizeResult:
     history: list[dict[str, Any]] = field(default_factory=list)
     start_family: str | None = None
     families_tried: list[dict[str, Any]] = field(default_factory=list)
-    #: (factor, axis_deg) of the cut these codes were mapped with (:func:`axial_stretch`), None:
-    #: the mapper's own cut
-    cut_stretch: tuple[float, float] | None = None
+    #: the other cut these codes were mapped with, None: the mapper's own cut
+    cut: Cut | None = None
     #: the loops run on other cuts than the one kept: the cut and the max / mean they reached
     #: (or why the cut was not mapped); ``history``, ``start_family`` and ``families_tried``
     #: are the kept cut's loop's, ``open_loop`` the mapper's own cut's
@@ -235,12 +239,40 @@ class OptimizeResult:
             "seconds": round(self.seconds, 2),
             "families_tried": self.families_tried,
             "start_family": self.start_family,
-            "cut_stretch": _stretch_json(self.cut_stretch),
+            "cut_stretch": _stretch_json(None if self.cut is None else self.cut.stretch),
+            "cut_flattening": None if self.cut is None else self.cut.flattening,
             "cuts_tried": self.cuts_tried,
             "open_loop": self.open_loop.summary(),
             "optimized": self.best.summary(),
             "history": self.history,
         }
+
+
+@dataclass(frozen=True)
+class Cut:
+    """A cut of the target the loop also runs from, besides the mapper's own.
+
+    Attributes:
+        stretch: (factor, axis_deg): the cut also stretched along that direction
+            (:func:`axial_stretch`), None: not.
+        within_reach: a dome's cut from the flattening within the clamps' reach (the mapper's,
+            shrinkfold/surface/flatten.py ``flatten_within``); False: from the ARAP one.
+    """
+
+    stretch: tuple[float, float] | None = None
+    within_reach: bool = True
+
+    @property
+    def flattening(self) -> str:
+        return "within the clamps' reach" if self.within_reach else "ARAP"
+
+    def describe(self) -> str:
+        if self.stretch is not None:
+            return f"the cut {self.stretch[0]:.4f} x along {self.stretch[1]:.1f} deg"
+        return f"the cut from the {self.flattening} flattening"
+
+    def to_json(self) -> dict[str, Any]:
+        return {"cut_stretch": _stretch_json(self.stretch), "flattening": self.flattening}
 
 
 def _stretch_json(stretch: tuple[float, float] | None) -> dict[str, float] | None:
@@ -256,6 +288,9 @@ COMMON_AXIS_RESULTANT = 0.94
 COMMON_AXIS_SHARE = 0.75
 #: The stretch is tried only when it moves the cut by more than this share.
 MIN_STRETCH = 0.002
+#: A dome's loop that lowered the max distance by less than this factor also runs from the
+#: ARAP cut (:func:`optimize`).
+STUCK_GAIN = 1.1
 
 
 def axial_stretch(codes: Codes, calibration: Calibration) -> tuple[float, float] | None:
@@ -373,9 +408,11 @@ def fold_part(
     settings: OptimizeSettings,
     warm: FoldEval | None,
     tol: float | None = None,
+    ramp: bool = False,
 ) -> FoldEval:
     """Solve the whole part at the folding temperature and measure it against the target
-    (to ``tol``, default the settings' ``trial_tol``)."""
+    (to ``tol``, default the settings' ``trial_tol``): from ``warm``'s fold, else from flat,
+    or with ``ramp`` from the build's heating ramp (:func:`ramp_start`)."""
     tol = settings.trial_tol if tol is None else tol
     from shrinkfold.sim.caliper import read_patch
 
@@ -390,9 +427,12 @@ def fold_part(
         if c.failed
     ]
     mesh = build_mesh(layout, settings.element_mm, coverage=settings.coverage)
+    if warm is None:
+        start = ramp_start(mesh, material, calibration, settings) if ramp else mesh.vertices
+    else:
+        start = transfer_positions(warm.mesh, warm.positions, mesh)
     solver = ShapeMatchingSolver(build_model(mesh, material))
     reference = solver.gradient_norm(mesh.vertices)
-    start = mesh.vertices if warm is None else transfer_positions(warm.mesh, warm.positions, mesh)
     result = solver.solve(
         State(start),
         max_iterations=settings.solver_iterations,
@@ -429,45 +469,83 @@ def fold_part(
     )
 
 
+def ramp_start(
+    mesh: HexMesh, material: Material, calibration: Calibration, settings: OptimizeSettings
+) -> Array:
+    """(n, 3) mm: a cold fold's start, the build's heating ramp up to its last temperature
+    (sim/stage.py simulate_layout, each step to the ramp's loose tolerance). Solved at the
+    folding temperature from flat, the gentle bowl's open loop (its cut within the clamps'
+    reach) found another equilibrium, 6.68 mm from the target against the ramp's 1.87."""
+    profile = shrink_profile(calibration)
+    ramp = SimSettings()
+    positions = mesh.vertices.copy()
+    for temperature in profile.ramp(ramp.ramp_steps)[:-1]:
+        solver = ShapeMatchingSolver(build_model(mesh, material_at(material, profile, temperature)))
+        result = solver.solve(
+            State(positions),
+            max_iterations=settings.solver_iterations,
+            tol=ramp.ramp_tol,
+            grad_reference=solver.gradient_norm(mesh.vertices),
+            hessian_every=settings.hessian_every,
+        )
+        positions = result.state.positions
+    return positions
+
+
 def optimize(
     codes: Codes,
     calibration: Calibration,
     target: tuple[Array, NDArray[np.int64]],
     settings: OptimizeSettings,
     progress: Progress,
-    remap: Callable[[tuple[float, float]], Codes] | None = None,
+    remap: Callable[[Cut], Codes] | None = None,
+    dome_within_reach: bool = False,
 ) -> OptimizeResult:
     """Run the loop from ``codes`` (patterns assigned open-loop) against ``target`` (V, F) mm.
 
-    ``remap`` maps the target again with the cut stretched by (factor, axis_deg) and assigns
-    its patterns as the build does: given it, a one-axis part that the loop leaves short of the
-    tolerance is also run from the cut :func:`axial_stretch` gives, and the loop closer to the
-    target by the max distance is kept. The open loop reported stays the mapper's own.
+    ``remap`` maps the target again with another :class:`Cut` and assigns its patterns as the
+    build does. Given it, a loop that ends short of the tolerance runs again from a second cut,
+    and the loop closer to the target by the max distance is kept:
+
+    * a one-axis part: the cut stretched along its axis (:func:`axial_stretch`);
+    * a dome whose cut is the flattening within the clamps' reach (``dome_within_reach``) and
+      whose loop lowered the max by less than :data:`STUCK_GAIN`: the cut from the ARAP
+      flattening. The bowl's loop from the first stopped at 2.006 mm (its phi steps left a
+      clipped corner arm under 0.5 mm), from the second at 1.549; the gentle bowl's ended at
+      1.527 mm from the first, 1.676 from the second.
+
+    The open loop reported stays the mapper's own cut's.
 
     Raises:
         ShrinkfoldError: no tunable patch, or a calibration without a lookup.
     """
     started = time.monotonic()
     result = _loop(codes, calibration, target, settings, progress)
-    stretch = axial_stretch(codes, calibration) if remap is not None else None
-    if stretch is None or result.reached:
+    if remap is None or result.reached:
         return result
-    assert remap is not None
-    label = f"the cut {stretch[0]:.4f} x along {stretch[1]:.1f} deg"
-    progress(
-        f"optimize: {label} (the simulator's film shrink along the one-axis patches' axis): "
-        f"the loop again"
-    )
+    stretch = axial_stretch(codes, calibration)
+    gain = result.open_loop.distance.max_mm / max(result.best.distance.max_mm, 1e-9)
+    if stretch is not None:
+        cut = Cut(stretch=stretch)
+        why = "the simulator's film shrink along the one-axis patches' axis"
+    elif dome_within_reach and gain < STUCK_GAIN:
+        cut = Cut(within_reach=False)
+        why = f"the loop lowered the max by {100 * (gain - 1):.0f} % only"
+    else:
+        return result
+    progress(f"optimize: {cut.describe()} ({why}): the loop again")
     try:
-        other = _loop(remap(stretch), calibration, target, settings, progress)
+        other = _loop(remap(cut), calibration, target, settings, progress)
     except ShrinkfoldError as exc:  # e.g. a stretched patch beyond the calibration
-        progress(f"optimize: {label} not taken: {exc}")
-        failed = {"cut_stretch": _stretch_json(stretch), "error": str(exc)}
+        progress(f"optimize: {cut.describe()} not taken: {exc}")
+        failed = {**cut.to_json(), "error": str(exc)}
         return replace(result, seconds=time.monotonic() - started, cuts_tried=[failed])
-    mine: dict[str, Any] = {"cut_stretch": None, **_distance_json(result.best)}
-    theirs: dict[str, Any] = {"cut_stretch": _stretch_json(stretch), **_distance_json(other.best)}
+    mine: dict[str, Any] = {**Cut().to_json(), **_distance_json(result.best)}
+    theirs: dict[str, Any] = {**cut.to_json(), **_distance_json(other.best)}
+    if not dome_within_reach:
+        mine["flattening"] = "ARAP"
     if other.best.distance.max_mm < result.best.distance.max_mm:
-        keep, tried = replace(other, cut_stretch=stretch), [mine]
+        keep, tried = replace(other, cut=cut), [mine]
     else:
         keep, tried = result, [theirs]
     return replace(
@@ -514,11 +592,17 @@ def _loop(
         )
 
     def evaluate(
-        psi: Array, warm: FoldEval | None, edges: Array | None = None, *, family: str | None
+        psi: Array,
+        warm: FoldEval | None,
+        edges: Array | None = None,
+        *,
+        family: str | None,
+        ramp: bool = False,
     ) -> tuple[FoldEval, Array]:
-        """The fold at ``psi`` (and clamp ``edges``) with the lookup's ``family`` first."""
+        """The fold at ``psi`` (and clamp ``edges``) with the lookup's ``family`` first (cold:
+        from flat, or over the heating ramp)."""
         made = codes_with(psi, edges, family)
-        ev = fold_part(made, calibration, material, target, settings, warm)
+        ev = fold_part(made, calibration, material, target, settings, warm, ramp=ramp)
         ev = replace(
             ev, psi=psi.copy(), clamps=None if edges is None else edges.copy(), family=family
         )
@@ -532,12 +616,21 @@ def _loop(
         return replace(fine, psi=ev.psi, clamps=ev.clamps, family=ev.family)
 
     psi = design.copy()
+    # the open loop as the build folds it, over the heating ramp: the figure reported beside
+    # the loop's; and folded straight at the folding temperature from flat, which may find
+    # another equilibrium (the gentle bowl: 6.68 mm against the ramp's 1.87) or one the loop
+    # gets further from (the flower's loop from the ramp's ended at 0.614 mm against 0.512)
+    open_loop, open_residual = evaluate(psi, None, family=None, ramp=True)
     current, residual = evaluate(psi, None, family=None)
-    open_loop = chosen = current
+    chosen = open_loop  # (an open loop within the tolerance is the result as it is)
+    if open_loop.distance.max_mm > tol and current.distance.max_mm < open_loop.distance.max_mm:
+        chosen = current
     # the family is a discrete choice the phi loop cannot make: fold the open-loop codes once
     # with each other family first where it covers, and start from the closest (by rms)
-    tried: list[dict[str, Any]] = [{"family": None, **_distance_json(current)}]
+    tried: list[dict[str, Any]] = [{"family": None, **_distance_json(open_loop)}]
     start: tuple[str | None, FoldEval, Array] = (None, current, residual)
+    if open_loop.distance.rms_mm < current.distance.rms_mm:
+        start = (None, open_loop, open_residual)
     others = (
         alternative_families(calibration, patches)
         if settings.family_trials and current.distance.max_mm > tol

@@ -80,6 +80,13 @@ class Flattening:
     uv: NDArray[np.float64]
     distortion: Distortion
     rms_to_projection_mm: float
+    #: s_hi / s_lo of the conformal (LSCM) flattening's linear scale, area-weighted between the
+    #: metric control's quantiles: the range of in-plane shrink a fold true to the target's
+    #: lengths in every direction needs where the shrink may only vary equally in every
+    #: direction, as a clamp's does (1 for a developable target; :func:`conformal_range`)
+    conformal_range: float = 1.0
+    #: the ratio within which each triangle's scale may vary (:func:`flatten_within`); 1: ARAP
+    scale_band: float = 1.0
 
 
 def _triangle_angles(p: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -93,24 +100,29 @@ def _triangle_angles(p: NDArray[np.float64]) -> NDArray[np.float64]:
     return out
 
 
-def distortion(
-    vertices: NDArray[np.float64], faces: NDArray[np.int64], uv: NDArray[np.float64]
-) -> tuple[Distortion, NDArray[np.float64]]:
-    """Per-triangle distortion of the map (n, 3) ``vertices`` -> (n, 2) ``uv`` and the (m,)
-    Jacobian determinants (negative = a flipped triangle)."""
+def local_edges(vertices: NDArray[np.float64], faces: NDArray[np.int64]) -> NDArray[np.float64]:
+    """(m, 2, 2) mm: each triangle's edges v1 - v0 and v2 - v0 (the columns) in an orthonormal
+    frame of its own plane (x along the first edge)."""
     tri = vertices[faces]
     e1, e2 = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
     x = e1 / np.linalg.norm(e1, axis=1, keepdims=True)
     n = np.cross(e1, e2)
     n /= np.linalg.norm(n, axis=1, keepdims=True)
     y = np.cross(n, x)
-    # local 2D coordinates of the target triangle and its flat image
-    Q = np.stack(
+    return np.stack(
         [np.c_[(e1 * x).sum(1), (e1 * y).sum(1)], np.c_[(e2 * x).sum(1), (e2 * y).sum(1)]], -1
     )
+
+
+def distortion(
+    vertices: NDArray[np.float64], faces: NDArray[np.int64], uv: NDArray[np.float64]
+) -> tuple[Distortion, NDArray[np.float64]]:
+    """Per-triangle distortion of the map (n, 3) ``vertices`` -> (n, 2) ``uv`` and the (m,)
+    Jacobian determinants (negative = a flipped triangle)."""
+    tri = vertices[faces]
     t2 = uv[faces]
     P = np.stack([t2[:, 1] - t2[:, 0], t2[:, 2] - t2[:, 0]], -1)
-    J = P @ np.linalg.inv(Q)
+    J = P @ np.linalg.inv(local_edges(vertices, faces))
     s = np.linalg.svd(J, compute_uv=False)
     det = np.linalg.det(J)
     stretch = np.maximum(s[:, 0] - 1.0, 1.0 - s[:, 1])
@@ -153,6 +165,7 @@ def flatten(surface: TriSurface) -> Flattening:
     b = np.array([loop[i], loop[j]], dtype=np.int64)
     d = float(np.linalg.norm(V[b[0]] - V[b[1]]))
     uv0, _ = igl.lscm(V, F, b, np.array([[0.0, 0.0], [d, 0.0]]))
+    conformal = conformal_range(V, F, uv0)
     tri = uv0[F]
     e1, e2 = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
     if (
@@ -164,6 +177,15 @@ def flatten(surface: TriSurface) -> Flattening:
     pin = np.array([loop[0]], dtype=np.int32)
     igl.arap_precomputation(V, F, 2, pin, data)
     uv = igl.arap_solve(np.ascontiguousarray(uv0[pin]), data, np.ascontiguousarray(uv0))
+    return _checked(surface, uv, conformal)
+
+
+def _checked(
+    surface: TriSurface, uv: NDArray[np.float64], conformal: float, scale_band: float = 1.0
+) -> Flattening:
+    """The flattening ``uv`` (n, 2) mm rigidly fitted to the xy projection, its distortion
+    measured and held to the tolerance."""
+    V, F = surface.vertices, surface.faces
     weights = vertex_areas(V, F)
     R, t = rigid_fit(uv, V[:, :2], weights)
     uv = uv @ R.T + t
@@ -188,4 +210,95 @@ def flatten(surface: TriSurface) -> Flattening:
         )
     w = weights / weights.sum()
     rms = float(np.sqrt((w * ((uv - V[:, :2]) ** 2).sum(1)).sum()))
-    return Flattening(uv=uv, distortion=dist, rms_to_projection_mm=rms)
+    return Flattening(
+        uv=uv,
+        distortion=dist,
+        rms_to_projection_mm=rms,
+        conformal_range=conformal,
+        scale_band=scale_band,
+    )
+
+
+#: Local/global iterations of :func:`flatten_within` at most, and the largest vertex move
+#: (relative to the target's extent) that ends them.
+WITHIN_ITERATIONS: Final = 300
+WITHIN_STEP_REL: Final = 1e-7
+
+
+def flatten_within(surface: TriSurface, start: Flattening, band: float) -> Flattening:
+    """The flattening closest to a similarity on every triangle whose scale lies in
+    [1 / sqrt(band), sqrt(band)]: what a film whose shrink may vary by the ratio ``band``,
+    equally in every direction (the clamps' reach, docs/patterns.md), can follow.
+
+    ``band`` 1 is ARAP (a rotation per triangle), an unbounded band a conformal map (LSCM).
+    A dome's ARAP flattening keeps its area change small but spreads the rest into a stretch
+    in one direction (the bowl's rim: its circumference 5.5 % long against its radius), which
+    no clamp undoes; this one spends the band on the scale, so the clamps give the part of
+    the dome's metric they can. Local/global iteration from ``start``'s map: the local step
+    takes each triangle's nearest rotation and its mean singular value clipped to the band,
+    the global step one sparse solve (factorised once) of the area-weighted least squares,
+    one vertex held.
+
+    Raises:
+        ShrinkfoldError: as :func:`flatten`.
+    """
+    from scipy.sparse import coo_matrix, diags
+    from scipy.sparse.linalg import factorized
+
+    V, F = surface.vertices, surface.faces
+    m = len(F)
+    inverse = np.linalg.inv(local_edges(V, F))  # J = [uv1 - uv0, uv2 - uv0] @ inverse
+    # G (2m, n): row 2t + b of G @ u is entry b of the Jacobian row of triangle t for one
+    # coordinate u (n,) of the map: sum_k inverse[t, k, b] (u[F[t, k + 1]] - u[F[t, 0]])
+    rows = np.broadcast_to(
+        (2 * np.arange(m))[:, None, None] + np.arange(2)[None, :, None], (m, 2, 4)
+    )
+    cols = np.broadcast_to(
+        np.stack([F[:, 1], F[:, 0], F[:, 2], F[:, 0]], axis=1)[:, None, :], (m, 2, 4)
+    )
+    vals = np.stack(
+        [inverse[:, 0, :], -inverse[:, 0, :], inverse[:, 1, :], -inverse[:, 1, :]], axis=2
+    )
+    G = coo_matrix((vals.ravel(), (rows.ravel(), cols.ravel())), shape=(2 * m, len(V))).tocsr()
+    W = diags(np.repeat(face_areas(V, F), 2))
+    normal = (G.T @ W @ G).tocsc()
+    keep = np.arange(1, len(V))  # vertex 0 holds the translation
+    solve = factorized(normal[keep][:, keep].tocsc())
+    held = normal[keep][:, [0]].toarray().ravel()
+    lo, hi = 1.0 / np.sqrt(band), np.sqrt(band)
+    uv = start.uv.copy()
+    tol = WITHIN_STEP_REL * float(np.ptp(V, axis=0).max())
+    for _ in range(WITHIN_ITERATIONS):
+        J = np.stack([(G @ uv[:, 0]).reshape(m, 2), (G @ uv[:, 1]).reshape(m, 2)], axis=1)
+        U, S, Vt = np.linalg.svd(J)
+        mirrored = np.linalg.det(U @ Vt) < 0
+        U[mirrored, :, 1] *= -1  # the nearest proper rotation
+        goal = (U @ Vt) * np.clip(S.mean(axis=1), lo, hi)[:, None, None]
+        new = uv.copy()
+        for a in range(2):
+            rhs = G.T @ (W @ goal[:, a, :].ravel())
+            new[keep, a] = solve(rhs[keep] - held * uv[0, a])
+        step = float(np.abs(new - uv).max())
+        uv = new
+        if step < tol:
+            break
+    return _checked(surface, uv, start.conformal_range, band)
+
+
+def conformal_range(
+    vertices: NDArray[np.float64], faces: NDArray[np.int64], uv: NDArray[np.float64]
+) -> float:
+    """s_hi / s_lo of a conformal flattening ``uv`` (n, 2) mm of ``vertices`` (n, 3) mm: the
+    linear scale sqrt(flat / target area) per triangle, area-weighted quantiles as the metric
+    control's (:data:`.metric.SCALE_QUANTILES`).
+
+    A conformal map keeps angles, so the film can follow it by shrinking equally in every
+    direction, by a ratio that varies over the cut as this scale does. ARAP instead spreads a
+    dome's distortion into a stretch in one direction (the bowl's rim: its circumference 5.5 %
+    long against its radius) that no clamp undoes. For a spherical cap of half-angle theta the
+    range is about 1 / cos^2(theta / 2) (stereographic)."""
+    from shrinkfold.surface.metric import SCALE_QUANTILES, triangle_scale, weighted_quantile
+
+    scale, weights = triangle_scale(vertices, faces, uv)
+    lo, hi = (weighted_quantile(scale, weights, q) for q in SCALE_QUANTILES)
+    return float(hi / lo)

@@ -31,7 +31,7 @@ from shrinkfold.codes import Codes, FilmSettings, Patch, Piece, grid_center
 from shrinkfold.errors import ShrinkfoldError, where_patch
 from shrinkfold.rules import AREA_EPS_MM2
 from shrinkfold.surface import state
-from shrinkfold.surface.flatten import Flattening, flatten
+from shrinkfold.surface.flatten import Flattening, flatten, flatten_within
 from shrinkfold.surface.measure import PatchReading, Sampler, read_patch, stretch_matrix
 from shrinkfold.surface.mesh import TriSurface, vertex_areas, vertex_normals
 from shrinkfold.surface.metric import MetricPlan, patch_clamps, patch_scales, plan_metric
@@ -54,7 +54,8 @@ class SurfaceMap:
         name: design name.
         codes: the codes (patterns not yet assigned).
         surface: the validated target (mm), the frame of ``target.ply``.
-        flat: the flattening at target size.
+        flat: the flattening at target size the cut was made from: ARAP, or with clamps the
+            flattening within their reach (``flat.scale_band`` > 1, :func:`.flatten_within`).
         cut_uv: (n, 2) float64 the cut-film position of every target vertex (mm).
         center: (2,) the fixed point of the shrink compensation (mm).
         shrink_ratio: R used.
@@ -159,6 +160,7 @@ def map_surface(
     units: str | None = None,
     metric: bool | None = None,
     cut_stretch: tuple[float, float] | None = None,
+    within_reach: bool = True,
 ) -> SurfaceMap:
     """Map a (raw) target surface in mm to codes.
 
@@ -176,6 +178,9 @@ def map_surface(
         cut_stretch: (f, axis_deg): the cut film also f times longer along that direction of
             the cut (the closed loop's compensation of a one-axis part's shrink along its
             axis, sim/optimize.py); None: the flat image scaled by 1 / R alone.
+        within_reach: with metric control, cut the film from the flattening within the clamps'
+            reach (:func:`.flatten.flatten_within`); False: from the ARAP one (the closed
+            loop's second cut of a dome).
 
     Raises:
         ShrinkfoldError: invalid surface, flattening beyond tolerance, patch larger than the
@@ -198,25 +203,38 @@ def map_surface(
     plan = None if curve is None else plan_metric(V, F, flat.uv, curve)
     clamps: dict[tuple[int, int], float] = {}
     normals = vertex_normals(V, F)
-    # with metric control the cut is scaled by 1 / (R g): tried first, kept if any patch is
-    # clamped (else the plain 1 / R layout, unchanged for developable targets)
-    for gain in ([plan.gain] if metric and plan is not None and plan.gain > 1 else []) + [1.0]:
-        cut_uv = center + (flat.uv - center) @ stretch_matrix(cut_stretch).T / (R * gain)
+    # with metric control the cut is the flattening within the clamps' reach (flatten_within)
+    # scaled by 1 / (R g): tried first, kept if any patch is clamped (else the ARAP one over
+    # R g, then the plain ARAP flattening over R, unchanged for developable targets)
+    attempts: list[tuple[Flattening, MetricPlan | None]] = []
+    if metric and plan is not None and curve is not None and plan.gain > 1:
+        if within_reach:
+            try:
+                within = flatten_within(surface, flat, plan.gain_max)
+                attempts.append((within, plan_metric(V, F, within.uv, curve)))
+            except ShrinkfoldError:
+                pass  # beyond the flattening's tolerance: the ARAP cut, clamped as it allows
+        attempts.append((flat, plan))
+    attempts.append((flat, None))
+    for used, used_plan in attempts:
+        gain = 1.0 if used_plan is None else used_plan.gain
+        cut_uv = center + (used.uv - center) @ stretch_matrix(cut_stretch).T / (R * gain)
         piece = _outline(cut_uv, boundary_loop(F))
-        sampler = Sampler(flat.uv, V, F, normals, center, R * gain, cut_stretch)
+        sampler = Sampler(used.uv, V, F, normals, center, R * gain, cut_stretch)
         try:
             codes, readings, saddles = _codes(
                 surface.source, sampler, piece, patch_size_mm, film, calibration, R
             )
         except ShrinkfoldError:
-            if gain == 1.0:
+            if used_plan is None:
                 raise
             continue  # e.g. a phi beyond the calibration read over L R g: the plain layout
-        if gain == 1.0:
+        if used_plan is None:
             break
-        assert plan is not None and curve is not None
-        plan, clamps = _fit_clamps(plan, codes, cut_uv[F].mean(axis=1), curve)
+        assert curve is not None
+        fitted, clamps = _fit_clamps(used_plan, codes, cut_uv[F].mean(axis=1), curve)
         if clamps:
+            plan, flat = fitted, used
             break
     unclamped = None
     if not metric and plan is not None and curve is not None and plan.gain > 1:

@@ -112,6 +112,20 @@ def plan_metric(
     return MetricPlan(scale, weights, gain, gain_max, max(0.0, need / gain_max - 1.0), need)
 
 
+def curvature_share(conformal_range: float, gain_max: float) -> float:
+    """The share of a dome's Gaussian curvature the clamps can give (0-1).
+
+    Write the fold's metric as the cut's times exp(2 f): its Gaussian curvature is
+    K = -exp(-2 f) lap f, and a fold true to the target needs f to range over
+    ln(``conformal_range``) (:func:`.flatten.conformal_range`). The clamps let f range over
+    ln(``gain_max``) only; scaling the target's f down to that range scales K by the ratio of
+    the two logarithms (to first order in f), which is what a fold that follows its cut's
+    lengths can carry: the bowl 0.29, the gentle bowl 0.39 (docs/patterns.md, the reach)."""
+    if conformal_range <= 1.0 or gain_max >= conformal_range:
+        return 1.0
+    return float(max(0.0, np.log(max(gain_max, 1.0)) / np.log(conformal_range)))
+
+
 def patch_clamps(
     plan: MetricPlan,
     patches: Iterable[Patch],

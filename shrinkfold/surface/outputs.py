@@ -12,9 +12,10 @@ from numpy.typing import NDArray
 
 from shrinkfold.checks import Check
 from shrinkfold.errors import atomic_write_bytes
+from shrinkfold.surface.flatten import Flattening
 from shrinkfold.surface.mapper import SurfaceMap, current
 from shrinkfold.surface.mesh import TriSurface
-from shrinkfold.surface.metric import MetricPlan
+from shrinkfold.surface.metric import MetricPlan, curvature_share
 
 #: Pixels per mm of ``distortion.png``, and its smallest width.
 PX_PER_MM: Final = 12.0
@@ -117,7 +118,8 @@ def surface_checks(m: SurfaceMap | None = None) -> list[Check]:
         Check(
             "flattening",
             True,
-            f"{m.flat.distortion.describe()}; rigid fit to the xy projection RMS "
+            f"{_flattening_kind(m.flat)}{m.flat.distortion.describe()}; rigid fit to the xy "
+            f"projection RMS "
             f"{m.flat.rms_to_projection_mm:.2f} mm; cut film = flat / (R g){stretched}, "
             f"R {m.shrink_ratio:.4f}, g {m.gain:.4f} ({len(m.clamps)} clamped patches)"
             f" (stretch within max {100 * _max_stretch():g} %: {100 * d['stretch_max']:.2f} %)",
@@ -127,6 +129,7 @@ def surface_checks(m: SurfaceMap | None = None) -> list[Check]:
         out.append(Check("surface_repairs", True, "; ".join(m.surface.notes)))
     if m.metric is not None:
         out.append(metric_range_check(m.metric))
+        out.append(curvature_reach_check(m.flat.conformal_range, m.metric.gain_max))
     need = 1.0 if m.unclamped is None else m.unclamped.patch_need or m.unclamped.need
     if need - 1 > METRIC_SHORTFALL_WARNING:
         # the bare film reaches none of the range: all of it is short, as metric_range_check
@@ -174,6 +177,38 @@ def metric_range_check(plan: MetricPlan) -> Check:
         f"will be flatter than the target (a film that shrinks more reaches further)",
         severity="warning",
     )
+
+
+def curvature_reach_check(conformal_range: float, gain_max: float) -> Check:
+    """Whether the clamps reach the range of shrink a fold true to the dome in every direction
+    needs (its conformal flattening's, :func:`.flatten.conformal_range`), and where not, the
+    share of its Gaussian curvature they can give (:func:`.metric.curvature_share`). The
+    ``metric_range`` check counts only the range the ARAP flattening leaves as area change."""
+    need = (
+        f"a fold true to the target's lengths in every direction needs in-plane shrink ratios "
+        f"{100 * (conformal_range - 1):.1f} % apart (its conformal flattening: a clamp changes "
+        f"the shrink equally in every direction)"
+    )
+    if conformal_range <= gain_max * (1 + METRIC_SHORTFALL_WARNING):
+        return Check(
+            "curvature_reach", True, f"{need}; the clamps reach {100 * (gain_max - 1):.1f} %"
+        )
+    share = curvature_share(conformal_range, gain_max)
+    return Check(
+        "curvature_reach",
+        False,
+        f"{need}; the clamps reach {100 * (gain_max - 1):.1f} %, so the fold can carry about "
+        f"{100 * share:.0f} % of the target's Gaussian curvature and will be flatter "
+        f"(docs/patterns.md, the reach)",
+        severity="warning",
+    )
+
+
+def _flattening_kind(flat: Flattening) -> str:
+    if flat.scale_band <= 1.0:
+        return ""
+    band = 100 * (flat.scale_band - 1)
+    return f"each triangle's scale free within {band:.1f} % (the clamps' reach): "
 
 
 def _max_stretch() -> float:

@@ -32,7 +32,8 @@ SMALL_BOWL = ("diameter_mm=18", "depth_mm=2.2", "spacing_mm=1.0")
 
 @pytest.fixture(scope="module")
 def full_bowl() -> tuple[Codes, object, tuple[np.ndarray, np.ndarray]]:
-    """The paper's bowl as a build maps it (3 x 3 patches, every one clamped)."""
+    """The paper's bowl as a build maps it (3 x 3 patches, 7 clamped: the cut within the
+    clamps' reach leaves two corners bare, docs/patterns.md)."""
     _, codes = load_source(ROOT / "designs" / "bowl.py", BuildOptions())
     mapping = current()
     calibration, _ = resolve_calibration(codes, None)
@@ -64,10 +65,14 @@ def test_requested_phi_changes_the_pattern(small_bowl) -> None:  # type: ignore[
 def test_requested_phi_keeps_the_clamps(full_bowl) -> None:  # type: ignore[no-untyped-def]
     codes, calibration, _ = full_bowl
     edges = {p.key: p.pattern.clamp_mm for p in codes.patches if p.pattern and p.pattern.clamp_mm}
-    assert len(edges) == len(codes.patches)  # the 3 x 3 bowl: every patch clamped
+    assert len(edges) >= 7 and (1, 1) in edges  # the 3 x 3 bowl: all but two corners
     moved = codes_for(codes, calibration, {k: 0.15 for k in edges})
     for p in moved.patches:
-        assert p.pattern is not None and p.pattern.clamp_mm is not None
+        assert p.pattern is not None
+        if p.key not in edges:  # a bare patch stays bare
+            assert p.pattern.clamp_mm is None
+            continue
+        assert p.pattern.clamp_mm is not None
         assert abs(p.pattern.clamp_mm - edges[p.key]) <= 3.0  # refitted, never dropped
 
 
@@ -287,13 +292,16 @@ def test_requested_clamp_edges_move_the_clamps(full_bowl) -> None:  # type: igno
     same = codes_for(codes, calibration, psi)
     for a, b in zip(moved.patches, same.patches, strict=True):
         assert a.pattern is not None and b.pattern is not None
+        if a.key not in edges:
+            assert a.pattern.clamp_mm is None and b.pattern.clamp_mm is None
+            continue
         assert a.pattern.clamp_mm is not None and b.pattern.clamp_mm is not None
         assert a.pattern.clamp_mm < b.pattern.clamp_mm  # refitted near the request, smaller
         assert abs(a.pattern.clamp_mm - smaller[a.key]) <= 3.0
 
 
 def test_the_distance_phase_moves_the_clamps(full_bowl) -> None:  # type: ignore[no-untyped-def]
-    # the full bowl (every patch clamped), no phi phase and its crosses kept (no family
+    # the full bowl (7 of 9 patches clamped), no phi phase and its crosses kept (no family
     # trials): one distance step over the clamps' edges must lower the max distance, and move
     # some clamp. (From the islands family's trial fold, 2.18 mm, the linear model's steps
     # raised the max at every trust down to an eighth, with any solver tolerance.)
@@ -310,14 +318,16 @@ def test_the_distance_phase_moves_the_clamps(full_bowl) -> None:  # type: ignore
     # codes carry clamps that moved
     clamped = [p for p in tunable(codes) if p.pattern and p.pattern.clamp_mm]
     start = np.array([p.pattern.clamp_mm for p in clamped], dtype=float)  # type: ignore[union-attr]
-    assert result.best.clamps is not None and len(result.best.clamps) == len(start) == 9
+    assert result.best.clamps is not None and len(result.best.clamps) == len(start) >= 7
     assert np.abs(result.best.clamps - start).max() > 0.01
     printed = [result.codes.patch(*p.key).pattern for p in clamped]
     assert any(q is not None and q.clamp_mm != p.pattern.clamp_mm for p, q in  # type: ignore[union-attr]
                zip(clamped, printed, strict=True))  # fmt: skip
     # a clamped patch moves by its clamp alone: its requested phi is the designed one
     assert result.best.psi is not None
-    assert result.best.psi == pytest.approx([p.phi for p in tunable(codes)])
+    keys = [p.key for p in tunable(codes)]
+    for p in clamped:
+        assert result.best.psi[keys.index(p.key)] == pytest.approx(p.phi)
     # and the kept codes are the ones its record says: its family first, its phi, its clamps
     psi = dict(zip([p.key for p in tunable(codes)], result.best.psi.tolist(), strict=True))
     edges = dict(zip([p.key for p in clamped], result.best.clamps.tolist(), strict=True))

@@ -90,11 +90,21 @@ def test_bowl_warns_that_its_metric_is_out_of_reach(
     out = tmp_path / "b"
     run = cli("build", DESIGNS / "bowl.py", "-o", out, "--skip", "sim,masks,report")
     assert run.returncode == 0, run.stderr
-    [check] = [c for c in _checks(out)["checks"] if c["name"] == "metric_range"]
+    checks = _checks(out)["checks"]
+    [check] = [c for c in checks if c["name"] == "metric_range"]
     assert not check["ok"] and check["severity"] == "warning"
-    assert "4.1 % apart" in check["detail"] and "0.4 % is out of reach" in check["detail"]
+    # the patches' range of the cut within the clamps' reach (surface/flatten.py)
+    assert "5.8 % apart" in check["detail"] and "2.0 % is out of reach" in check["detail"]
     assert "the clamps reach 3.7 %" in check["detail"]
     assert f"shrinkfold: warning: metric_range: {check['detail']} (check.json)" in run.stderr
+    # and what a fold true to the bowl would need: its conformal flattening's 13.1 %, of
+    # which the clamps' 3.7 % give about ln(1.037) / ln(1.131) of its Gaussian curvature
+    [reach] = [c for c in checks if c["name"] == "curvature_reach"]
+    assert not reach["ok"] and reach["severity"] == "warning"
+    assert "13.1 % apart" in reach["detail"] and "about 29 % of" in reach["detail"]
+    assert f"shrinkfold: warning: curvature_reach: {reach['detail']} (check.json)" in run.stderr
+    [flattening] = [c for c in checks if c["name"] == "flattening"]
+    assert flattening["detail"].startswith("each triangle's scale free within 3.7 %")
     quiet = cli("build", DESIGNS / "bowl.py", "-o", tmp_path / "q", "--skip", "sim,masks,report",
                 "--quiet")  # fmt: skip
     assert quiet.returncode == 0 and "warning" not in quiet.stderr
@@ -112,7 +122,7 @@ def test_a_dome_without_clamps_warns_what_it_needs(cli: Callable[..., Run], tmp_
     [check] = [c for c in _checks(out)["checks"] if c["name"] == "metric_range"]
     assert not check["ok"] and check["severity"] == "warning"
     assert check["detail"].startswith("metric control is off (--no-clamps)")
-    assert "4.1 % apart" in check["detail"]  # as with the clamps on
+    assert "4.1 % apart" in check["detail"]  # the ARAP cut's (no cut within a clamp's reach)
     assert "shrinkfold: warning: metric_range: metric control is off" in run.stderr
     cyl = tmp_path / "c"
     run = cli(

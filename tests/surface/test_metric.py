@@ -92,13 +92,13 @@ def test_the_metric_range_check_warns_where_the_clamps_cannot_reach() -> None:
     # the gentle bowl's cap needs a range of shrink over the clamps' reach; a flatter cap not
     from shrinkfold.surface.outputs import surface_checks
 
-    # (the small cap's triangles range wider than the clamps reach, its patches do not: the
-    # clamps act per patch, so that is the range that counts)
+    # (the cap of radius 60 mm needs 4.6 % where its flattening is conformal, 4.1 % of its
+    # patches where it is free within the clamps' 3.7 %; the cut within their reach puts the
+    # part of the metric ARAP leaves as a stretch in one direction into the scale)
     steep = map_surface(cap(radius=43.1, rim=25.0), name="t", patch_size_mm=10.0, record=False)
-    flat = map_surface(cap(radius=60.0, rim=25.0), name="t", patch_size_mm=10.0, record=False)
-    small = map_surface(cap(radius=24.0, rim=13.5), name="t", patch_size_mm=10.0, record=False)
-    assert small.metric is not None and small.metric.need > small.metric.gain_max
-    for m, reached in ((steep, False), (flat, True), (small, True)):
+    wide = map_surface(cap(radius=60.0, rim=25.0), name="t", patch_size_mm=10.0, record=False)
+    flat = map_surface(cap(radius=80.0, rim=25.0), name="t", patch_size_mm=10.0, record=False)
+    for m, reached in ((steep, False), (wide, False), (flat, True)):
         assert m.metric is not None and m.metric.patch_need is not None
         lo, hi = (weighted_quantile(m.metric.scale, m.metric.weights, q) for q in (0.02, 0.98))
         assert m.metric.need == pytest.approx(hi / lo)
