@@ -3,9 +3,10 @@
 Each design is built as ``shrinkfold build designs/NAME.py --optimize --skip masks,report``
 would build it (in a temporary folder), and the figures come from its ``metrics.json``
 (``optimization``): the open loop's and the optimised fold's Hausdorff max and mean (mm), the
-ratio of the maxima, the build's final fold over the heating ramp (``hausdorff_mm``), the cut
-stretch the loop kept (sim/optimize.py ``axial_stretch``), the loop's seconds and why it
-stopped. The targets (issue 7), judged on the loop's figures:
+ratio of the maxima, the build's final fold over the heating ramp (``hausdorff_mm``), the
+other cut the loop kept if any (sim/optimize.py ``optimize``: the cut stretched along a one-axis
+part's axis, or a dome's ARAP cut), the loop's seconds and why it stopped. The targets (issue
+7), judged on the loop's figures:
 
 - the paper's bowl and flower: the optimised max at most half the open loop's;
 - the gentle bowl (diameter 50 mm) and the gentle cylinder (radius 12 mm): max within 2 % and
@@ -14,8 +15,9 @@ stopped. The targets (issue 7), judged on the loop's figures:
   44.8 mm for the cylinder's strip).
 
 The time target (a 50 mm part in at most 2 minutes on 2 cores) is the gentle bowl's row.
-About 3.5 minutes on 2 cores for the four designs (the gentle cylinder runs its loop twice,
-from the mapper's cut and from the cut stretched along its axis).
+About 4.5 minutes on 2 cores for the four designs (the gentle cylinder runs its loop twice,
+from the mapper's cut and from the cut stretched along its axis, and the bowl from its cut
+within the clamps' reach and from the ARAP one).
 
     python bench/optimize_bench.py [NAME ...] [--json]
 

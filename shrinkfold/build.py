@@ -295,7 +295,7 @@ def _optimize(
         tolerance_mm=options.tolerance_mm,
     )
     target = (mapping.surface.vertices, mapping.surface.faces)
-    remapped: dict[Cut, Any] = {}
+    remapped: dict[Cut, SurfaceMap] = {}
 
     def remap(cut: Cut) -> Codes:
         """The target mapped again with another cut, its patterns (and clamps) assigned as

@@ -526,7 +526,7 @@ def optimize(
     stretch = axial_stretch(codes, calibration)
     gain = result.open_loop.distance.max_mm / max(result.best.distance.max_mm, 1e-9)
     if stretch is not None:
-        cut = Cut(stretch=stretch)
+        cut = Cut(stretch=stretch, within_reach=False)  # (never clamped: axial_stretch)
         why = "the simulator's film shrink along the one-axis patches' axis"
     elif dome_within_reach and gain < STUCK_GAIN:
         cut = Cut(within_reach=False)
@@ -540,10 +540,9 @@ def optimize(
         progress(f"optimize: {cut.describe()} not taken: {exc}")
         failed = {**cut.to_json(), "error": str(exc)}
         return replace(result, seconds=time.monotonic() - started, cuts_tried=[failed])
-    mine: dict[str, Any] = {**Cut().to_json(), **_distance_json(result.best)}
+    own = Cut(within_reach=dome_within_reach)  # the mapper's: ARAP unless a clamped dome
+    mine: dict[str, Any] = {**own.to_json(), **_distance_json(result.best)}
     theirs: dict[str, Any] = {**cut.to_json(), **_distance_json(other.best)}
-    if not dome_within_reach:
-        mine["flattening"] = "ARAP"
     if other.best.distance.max_mm < result.best.distance.max_mm:
         keep, tried = replace(other, cut=cut), [mine]
     else:
@@ -621,20 +620,22 @@ def _loop(
     # another equilibrium (the gentle bowl: 6.68 mm against the ramp's 1.87) or one the loop
     # gets further from (the flower's loop from the ramp's ended at 0.614 mm against 0.512)
     open_loop, open_residual = evaluate(psi, None, family=None, ramp=True)
-    current, residual = evaluate(psi, None, family=None)
-    chosen = open_loop  # (an open loop within the tolerance is the result as it is)
-    if open_loop.distance.max_mm > tol and current.distance.max_mm < open_loop.distance.max_mm:
-        chosen = current
+    chosen = open_loop
+    start: tuple[str | None, FoldEval, Array] = (None, open_loop, open_residual)
+    within = open_loop.distance.max_mm <= tol  # the result as it is: nothing else is folded
+    if not within:
+        flat, flat_residual = evaluate(psi, None, family=None)
+        if flat.distance.max_mm < chosen.distance.max_mm:
+            chosen = flat
+        if flat.distance.rms_mm < open_loop.distance.rms_mm:
+            start = (None, flat, flat_residual)
     # the family is a discrete choice the phi loop cannot make: fold the open-loop codes once
     # with each other family first where it covers, and start from the closest (by rms)
-    tried: list[dict[str, Any]] = [{"family": None, **_distance_json(open_loop)}]
-    start: tuple[str | None, FoldEval, Array] = (None, current, residual)
-    if open_loop.distance.rms_mm < current.distance.rms_mm:
-        start = (None, open_loop, open_residual)
+    fold = "heating ramp" if start[1] is open_loop else "from flat"
+    tried: list[dict[str, Any]] = [{"family": None, "fold": fold, **_distance_json(start[1])}]
+    current, residual = start[1], start[2]
     others = (
-        alternative_families(calibration, patches)
-        if settings.family_trials and current.distance.max_mm > tol
-        else []
+        alternative_families(calibration, patches) if settings.family_trials and not within else []
     )
     for label in others:  # (an open loop within the tolerance stops at once)
         prefer = label

@@ -1,5 +1,8 @@
 """Flattening: libigl LSCM as the start, ARAP to near-isometry, then a rigid best fit onto the
-target's xy projection (CONTRACT frame rule), with the distortion that remains.
+target's xy projection (CONTRACT frame rule), with the distortion that remains. For a clamped
+dome the cut is made from :func:`flatten_within` instead (a similarity per triangle, its scale
+within the clamps' reach), and the LSCM start's :func:`conformal_range` says what an exact fold
+would need.
 
 The film does not stretch in-plane except by its uniform shrink, so the flat layout must be an
 isometry of the target up to that shrink. ARAP (as-rigid-as-possible) minimises the deviation of
@@ -226,9 +229,11 @@ WITHIN_STEP_REL: Final = 1e-7
 
 
 def flatten_within(surface: TriSurface, start: Flattening, band: float) -> Flattening:
-    """The flattening closest to a similarity on every triangle whose scale lies in
-    [1 / sqrt(band), sqrt(band)]: what a film whose shrink may vary by the ratio ``band``,
-    equally in every direction (the clamps' reach, docs/patterns.md), can follow.
+    """The flattening closest to a similarity on every triangle whose scale is clipped to
+    [1 / sqrt(band), sqrt(band)] (the local step's target; the global solve's scales may
+    spread past it, the bowl's triangles to 8.3 % under a 3.7 % band): what a film whose shrink
+    may vary by the ratio ``band``, equally in every direction (the clamps' reach,
+    docs/patterns.md), can follow best.
 
     ``band`` 1 is ARAP (a rotation per triangle), an unbounded band a conformal map (LSCM).
     A dome's ARAP flattening keeps its area change small but spreads the rest into a stretch
@@ -245,6 +250,8 @@ def flatten_within(surface: TriSurface, start: Flattening, band: float) -> Flatt
     from scipy.sparse import coo_matrix, diags
     from scipy.sparse.linalg import factorized
 
+    if not band >= 1.0:
+        raise ValueError(f"flatten_within: band {band} is below 1")
     V, F = surface.vertices, surface.faces
     m = len(F)
     inverse = np.linalg.inv(local_edges(V, F))  # J = [uv1 - uv0, uv2 - uv0] @ inverse

@@ -1,8 +1,9 @@
 """The chain target surface -> flat film -> codes, and the shrink compensation.
 
 1. load (:mod:`.loaders`) and validate (:mod:`.validate`) the target, in mm;
-2. flatten it (:mod:`.flatten`): an isometric-as-possible image ``uv`` at the target's size,
-   rigidly aligned with the target's xy projection;
+2. flatten it (:mod:`.flatten`): an isometric-as-possible image ``uv`` at the target's size
+   (for a clamped dome, the one within the clamps' reach), rigidly aligned with the target's xy
+   projection;
 3. shrink compensation: the film shrinks by R when heated, so the **cut film** is the flat image
    scaled by 1/R (1/(R g) with metric control's clamps, :mod:`.metric`) about ``c``, the
    area-weighted centroid of the target's xy projection

@@ -1,11 +1,12 @@
 """Metric control for doubly curved targets: which patches get a two-sided clamp, and how large.
 
-The flattening (:mod:`.flatten`) is as isometric as ARAP can make it; what it cannot remove is an
-area change per triangle. Write ``s_t = sqrt(flat area / target area)`` for triangle t (its
-linear scale). If the cut film is the flat image scaled by ``1 / (R g)`` and a patch shrinks by
-``R g_p`` when heated, the patch comes out at the target's size when ``g_p = g / s_p``. The bare
-film gives g_p = 1 and a clamp of edge e gives the ratio the calibration's ``[clamp]`` table
-says (:mod:`shrinkfold.clamp`), up to ``g_max`` for the largest printable clamp.
+The flattening (:mod:`.flatten`: ARAP, or for a clamped dome the one within the clamps' reach)
+leaves an area change per triangle. Write ``s_t = sqrt(flat area / target area)`` for triangle
+t (its linear scale). If the cut film is the flat image scaled by ``1 / (R g)`` and a patch
+shrinks by ``R g_p`` when heated, the patch comes out at the target's size when
+``g_p = g / s_p``. The bare film gives g_p = 1 and a clamp of edge e gives the ratio the
+calibration's ``[clamp]`` table says (:mod:`shrinkfold.clamp`), up to ``g_max`` for the largest
+printable clamp.
 
 The common factor g is chosen so that the patch needing the most shrink is bare (g = s_hi) when
 the whole range fits (s_hi / s_lo <= g_max); otherwise it splits the shortfall evenly between

@@ -183,7 +183,7 @@ def curvature_reach_check(conformal_range: float, gain_max: float) -> Check:
     """Whether the clamps reach the range of shrink a fold true to the dome in every direction
     needs (its conformal flattening's, :func:`.flatten.conformal_range`), and where not, the
     share of its Gaussian curvature they can give (:func:`.metric.curvature_share`). The
-    ``metric_range`` check counts only the range the ARAP flattening leaves as area change."""
+    ``metric_range`` check counts only the range the cut's flattening leaves as area change."""
     need = (
         f"a fold true to the target's lengths in every direction needs in-plane shrink ratios "
         f"{100 * (conformal_range - 1):.1f} % apart (its conformal flattening: a clamp changes "
@@ -208,7 +208,7 @@ def _flattening_kind(flat: Flattening) -> str:
     if flat.scale_band <= 1.0:
         return ""
     band = 100 * (flat.scale_band - 1)
-    return f"each triangle's scale free within {band:.1f} % (the clamps' reach): "
+    return f"each triangle's scale aimed within {band:.1f} % (the clamps' reach): "
 
 
 def _max_stretch() -> float:

@@ -115,8 +115,9 @@ def test_loop_lowers_the_distance_and_records_both(small_bowl) -> None:  # type:
     start = next(t for t in result.families_tried if t["family"] == result.start_family)
     assert rms[0] == pytest.approx(start["hausdorff_rms_mm"], abs=0.01)
     assert start["hausdorff_rms_mm"] == min(t["hausdorff_rms_mm"] for t in result.families_tried)
-    if result.start_family is None:
+    if result.start_family is None and start["fold"] == "heating ramp":
         assert rms[0] == pytest.approx(result.open_loop.distance.rms_mm, abs=0.01)
+    assert result.families_tried[0]["fold"] in ("heating ramp", "from flat")
     assert all(b < a for a, b in itertools.pairwise(rms))  # accepted = better
     # the distance phase starts from the best fold by the max and accepts only a lower max
     later = [h["hausdorff_max_mm"] for h in result.history if h["phase"] == "distance"]
@@ -245,6 +246,9 @@ def test_the_optimize_benchmark_reports_the_loop_against_the_issue_targets() -> 
     assert cylinder["stop"] == "tolerance reached"
     assert cylinder["final_max_mm"] <= 0.48 and cylinder["final_mean_mm"] <= 0.12  # the build's
     assert cylinder["cut_stretch"]["axis_deg"] == pytest.approx(30.0, abs=0.01)
+    assert cylinder["cut_flattening"] == "ARAP"  # a developable part: never clamped
+    # the bowl (a clamped dome) kept its own cut, within the clamps' reach, or the ARAP one
+    assert bowl["cut_flattening"] in (None, "ARAP")
 
 
 def test_family_alternatives_are_the_other_covering_families(small_bowl) -> None:  # type: ignore[no-untyped-def]
@@ -488,7 +492,7 @@ def test_distance_rates_of_a_part_are_the_derivatives_of_its_folds(full_bowl) ->
     d, J = distance_jacobian(base, lambda _: at(edges), psi, keys, target, extra,
                              np.zeros(len(keys), dtype=bool))  # fmt: skip
     n = len(mid_surface(base.mesh)[0])
-    j = clamped.index((0, 1))  # an edge patch's clamp, 6.2 mm
+    j = clamped.index((0, 1))  # an edge patch's clamp
     step = 0.02
     folds = []
     for sign in (1.0, -1.0):

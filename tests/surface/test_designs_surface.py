@@ -104,7 +104,7 @@ def test_bowl_warns_that_its_metric_is_out_of_reach(
     assert "13.1 % apart" in reach["detail"] and "about 29 % of" in reach["detail"]
     assert f"shrinkfold: warning: curvature_reach: {reach['detail']} (check.json)" in run.stderr
     [flattening] = [c for c in checks if c["name"] == "flattening"]
-    assert flattening["detail"].startswith("each triangle's scale free within 3.7 %")
+    assert flattening["detail"].startswith("each triangle's scale aimed within 3.7 %")
     quiet = cli("build", DESIGNS / "bowl.py", "-o", tmp_path / "q", "--skip", "sim,masks,report",
                 "--quiet")  # fmt: skip
     assert quiet.returncode == 0 and "warning" not in quiet.stderr

@@ -61,7 +61,8 @@ def test_the_conformal_range_ignores_size_and_placement(size: float, angle: floa
 def test_a_band_of_one_is_arap() -> None:
     within = flatten_within(BOWL, BOWL_FLAT, 1.0)
     assert np.abs(within.uv - BOWL_FLAT.uv).max() < 1e-6
-    assert within.scale_band == 1.0 and BOWL_FLAT.scale_band == 1.0
+    with pytest.raises(ValueError, match="below 1"):
+        flatten_within(BOWL, BOWL_FLAT, 0.99)
 
 
 def test_the_band_moves_the_map_from_arap_to_conformal() -> None:
