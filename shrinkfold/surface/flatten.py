@@ -304,8 +304,7 @@ def conformal_range(
     dome's distortion into a stretch in one direction (the bowl's rim: its circumference 5.5 %
     long against its radius) that no clamp undoes. For a spherical cap of half-angle theta the
     range is about 1 / cos^2(theta / 2) (stereographic)."""
-    from shrinkfold.surface.metric import SCALE_QUANTILES, triangle_scale, weighted_quantile
+    from shrinkfold.surface.metric import scale_quantiles, triangle_scale
 
-    scale, weights = triangle_scale(vertices, faces, uv)
-    lo, hi = (weighted_quantile(scale, weights, q) for q in SCALE_QUANTILES)
-    return float(hi / lo)
+    lo, hi = scale_quantiles(*triangle_scale(vertices, faces, uv))
+    return hi / lo

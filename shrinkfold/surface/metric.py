@@ -100,13 +100,19 @@ def weighted_quantile(values: Array, weights: Array, q: float) -> float:
     return float(np.interp(q, mass, values[order]))
 
 
+def scale_quantiles(scale: Array, weights: Array) -> tuple[float, float]:
+    """(s_lo, s_hi): the area-weighted :data:`SCALE_QUANTILES` of the triangles' ``scale``."""
+    lo, hi = (weighted_quantile(scale, weights, q) for q in SCALE_QUANTILES)
+    return lo, hi
+
+
 def plan_metric(
     vertices: Array, faces: NDArray[np.int64], uv: Array, curve: ClampCurve
 ) -> MetricPlan:
     """The common gain g for a target (vertices (n, 3) mm, faces (m, 3)) and its flattening uv
     (n, 2) mm at target size, given the clamps ``curve`` can print."""
     scale, weights = triangle_scale(vertices, faces, uv)
-    lo, hi = (weighted_quantile(scale, weights, q) for q in SCALE_QUANTILES)
+    lo, hi = scale_quantiles(scale, weights)
     gain_max = curve.most / curve.bare
     need = hi / lo
     gain = hi if need <= gain_max else float(np.sqrt(hi * lo * gain_max))

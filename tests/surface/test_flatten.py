@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 from shrinkfold.surface.flatten import conformal_range, flatten, flatten_within
 from shrinkfold.surface.mapper import map_surface
 from shrinkfold.surface.mesh import TriSurface
-from shrinkfold.surface.metric import curvature_share, triangle_scale, weighted_quantile
+from shrinkfold.surface.metric import curvature_share
 from shrinkfold.surface.outputs import surface_checks
 from shrinkfold.surface.validate import validate_surface
 from tests.surface.shapes import cap, cylinder
@@ -22,9 +22,7 @@ BOWL_FLAT = flatten(BOWL)
 
 
 def _scale_range(surface: TriSurface, uv: np.ndarray) -> float:
-    scale, weights = triangle_scale(surface.vertices, surface.faces, uv)
-    lo, hi = (weighted_quantile(scale, weights, q) for q in (0.02, 0.98))
-    return hi / lo
+    return conformal_range(surface.vertices, surface.faces, uv)  # the same ratio, any map
 
 
 @pytest.mark.parametrize(("radius", "rim"), [(20.73, 13.5), (43.1, 25.0), (80.0, 25.0)])
