@@ -71,7 +71,7 @@ from shrinkfold.sim.stage import (
     align_rigid,
     error_map_png,
     hausdorff_json,
-    material_at,
+    heating_ramp,
     material_from_calibration,
     part_arc,
     rounded_reading,
@@ -473,22 +473,21 @@ def ramp_start(
     mesh: HexMesh, material: Material, calibration: Calibration, settings: OptimizeSettings
 ) -> Array:
     """(n, 3) mm: a cold fold's start, the build's heating ramp up to its last temperature
-    (sim/stage.py simulate_layout, each step to the ramp's loose tolerance). Solved at the
-    folding temperature from flat, the gentle bowl's open loop (its cut within the clamps'
-    reach) found another equilibrium, 6.68 mm from the target against the ramp's 1.87."""
-    profile = shrink_profile(calibration)
-    ramp = SimSettings()
+    (sim/stage.py :func:`heating_ramp`, each step to the ramp's loose tolerance, capped at the
+    loop's ``solver_iterations``). Solved at the folding temperature from flat, the gentle
+    bowl's open loop (its cut within the clamps' reach) found another equilibrium, 6.68 mm from
+    the target against the ramp's 1.87."""
+    ramp = replace(
+        SimSettings(),
+        max_iterations=settings.solver_iterations,
+        hessian_every=settings.hessian_every,
+    )
     positions = mesh.vertices.copy()
-    for temperature in profile.ramp(ramp.ramp_steps)[:-1]:
-        solver = ShapeMatchingSolver(build_model(mesh, material_at(material, profile, temperature)))
-        result = solver.solve(
-            State(positions),
-            max_iterations=settings.solver_iterations,
-            tol=ramp.ramp_tol,
-            grad_reference=solver.gradient_norm(mesh.vertices),
-            hessian_every=settings.hessian_every,
-        )
-        positions = result.state.positions
+    # the last temperature is the caller's solve (to its own tolerance), so not in the ramp
+    steps = ramp.ramp_steps - 1
+    profile = shrink_profile(calibration)
+    for done in heating_ramp(mesh, material, profile, ramp, steps, solver_per_step=True):
+        positions = done.result.state.positions
     return positions
 
 

@@ -12,7 +12,7 @@ from __future__ import annotations
 import json
 import math
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -200,6 +200,61 @@ def material_at(material: Material, profile: ShrinkProfile, temperature_c: float
     )
 
 
+@dataclass(frozen=True)
+class RampStep:
+    """One solved step of the heating ramp (:func:`heating_ramp`): ``step`` counts from 1, at
+    ``temperature_c`` (degrees C); ``result.state.positions`` (n, 3) mm is the fold there."""
+
+    step: int
+    temperature_c: float
+    result: SolveResult
+
+
+def heating_ramp(
+    mesh: HexMesh,
+    material: Material,
+    profile: ShrinkProfile,
+    settings: SimSettings,
+    steps: int | None = None,
+    solver_per_step: bool = False,
+) -> Iterator[RampStep]:
+    """Solve ``mesh`` over the quasi-static heating ramp, yielding each step as it is solved.
+
+    The first ``steps`` (None: all) of the ``settings.ramp_steps`` temperatures of
+    ``profile.ramp``, each under ``material_at`` that temperature, warm from the previous
+    step's positions (the first from flat), to ``settings.ramp_tol``; the ramp's last step
+    (the folding temperature) to ``settings.tol``. ``solver_per_step``: a solver of its own per
+    temperature (L assembled from that step's model) instead of one made at the first and
+    retargeted (:meth:`ShapeMatchingSolver.retarget`, L kept).
+    """
+    temperatures = profile.ramp(settings.ramp_steps)[:steps]
+    positions = mesh.vertices.copy()
+    solver: ShapeMatchingSolver | None = None
+    for step, temperature in enumerate(temperatures, start=1):
+        model = build_model(mesh, material_at(material, profile, temperature))
+        if solver is None or solver_per_step:
+            solver = ShapeMatchingSolver(model)
+        else:
+            solver.retarget(model)
+        last = step == settings.ramp_steps
+        # tolerances are relative to the gradient of the flat sheet under this step's targets,
+        # as for a cold solve: the warm start must not make the criterion stricter
+        reference = solver.gradient_norm(mesh.vertices)
+        result = solver.solve(
+            State(positions),
+            max_iterations=settings.max_iterations,
+            tol=settings.tol if last else settings.ramp_tol,
+            anderson=settings.anderson,
+            grad_reference=reference,
+            method=settings.method,
+            history=settings.history,
+            hessian_every=settings.hessian_every,
+            newton=settings.newton,
+        )
+        positions = result.state.positions
+        yield RampStep(step, temperature, result)
+
+
 def simulate_layout(
     layout: Layout,
     material: Material,
@@ -221,36 +276,18 @@ def simulate_layout(
         f"simulation: {mesh.n_elements} hexes, {mesh.n_vertices} vertices "
         f"({settings.element_mm:g} mm elements)"
     )
-    positions = mesh.vertices.copy()
-    frames = [positions.copy()]
+    frames = [mesh.vertices.copy()]
     total = 0
     result: SolveResult | None = None
-    solver = ShapeMatchingSolver(build_model(mesh, material_at(material, profile, temperatures[0])))
-    for step, temperature in enumerate(temperatures, start=1):
-        solver.retarget(build_model(mesh, material_at(material, profile, temperature)))
-        last = step == settings.ramp_steps
-        # tolerances are relative to the gradient of the flat sheet under this step's targets,
-        # as for a cold solve: the warm start must not make the criterion stricter
-        reference = solver.gradient_norm(mesh.vertices)
-        result = solver.solve(
-            State(positions),
-            max_iterations=settings.max_iterations,
-            tol=settings.tol if last else settings.ramp_tol,
-            anderson=settings.anderson,
-            grad_reference=reference,
-            method=settings.method,
-            history=settings.history,
-            hessian_every=settings.hessian_every,
-            newton=settings.newton,
-        )
-        positions = result.state.positions
+    for done in heating_ramp(mesh, material, profile, settings):
+        result, temperature = done.result, done.temperature_c
         total += result.iterations
-        frames.append(positions.copy())
+        frames.append(result.state.positions.copy())
         status = (
             "converged" if result.converged else "stalled" if result.stalled else "NOT converged"
         )
         progress(
-            f"heating {step}/{settings.ramp_steps} ({temperature:.1f} C, "
+            f"heating {done.step}/{settings.ramp_steps} ({temperature:.1f} C, "
             f"{100 * profile.fraction_at(temperature):.0f} % of the shrink): "
             f"{result.iterations} iterations, {status}"
         )

@@ -70,6 +70,11 @@ class SurfaceMap:
         clamps: the two-sided clamp edge (mm) of each patch that has one.
         unclamped: with metric control turned off (``--no-clamps``) on a target it would have
             clamped, a dome: the plan it would have followed (what the patches need).
+        fallbacks: the cuts metric control tried before the one kept and why each was
+            abandoned, one line each (``"<cut>: <reason>"``), in the order tried; empty when
+            the first cut was kept, and when every clamped cut was dropped only because no
+            patch got a clamp (a cylinder, a saddle, a dome too small to clamp: metric control
+            found nothing to clamp, the plain cut is its choice).
     """
 
     name: str
@@ -86,6 +91,7 @@ class SurfaceMap:
     clamps: dict[tuple[int, int], float] = field(default_factory=dict)
     unclamped: MetricPlan | None = None
     cut_stretch: tuple[float, float] | None = None
+    fallbacks: tuple[str, ...] = ()
 
     @property
     def gain(self) -> float:
@@ -136,6 +142,16 @@ def _grid(
     return (float(x0), float(y0)), out
 
 
+#: Longest reason :func:`map_surface` records for an abandoned cut (characters).
+FALLBACK_REASON_CHARS = 240
+
+
+def _one_line(message: str, limit: int = FALLBACK_REASON_CHARS) -> str:
+    """``message`` on one line (whitespace runs collapsed), cut to ``limit`` characters."""
+    text = " ".join(message.split())
+    return text if len(text) <= limit else text[: limit - 3].rstrip() + "..."
+
+
 def _fit_clamps(
     plan: MetricPlan, codes: Codes, cut_centroids: NDArray[np.float64], curve: ClampCurve
 ) -> tuple[MetricPlan, dict[tuple[int, int], float]]:
@@ -148,6 +164,14 @@ def _fit_clamps(
     if clamps:
         plan = replace(plan, patch_need=max(scales.values()) / min(scales.values()))
     return plan, clamps
+
+
+#: How :attr:`SurfaceMap.fallbacks` names the cuts :func:`map_surface` tries, in order.
+WITHIN_REACH_CUT = "the cut within the clamps' reach"
+CLAMPED_ARAP_CUT = "the clamped ARAP cut"
+PLAIN_ARAP_CUT = "the plain ARAP cut"
+#: The reason recorded for a clamped cut abandoned because :func:`_fit_clamps` clamped nothing.
+NO_CLAMP_REASON = "no patch got a clamp"
 
 
 def map_surface(
@@ -164,6 +188,10 @@ def map_surface(
     within_reach: bool = True,
 ) -> SurfaceMap:
     """Map a (raw) target surface in mm to codes.
+
+    With metric control the cut within the clamps' reach is tried first, then the clamped ARAP
+    cut, then the plain ARAP cut; the ones abandoned, and why, are in the result's
+    ``fallbacks``.
 
     Args:
         surface: the target (validated here).
@@ -206,18 +234,22 @@ def map_surface(
     normals = vertex_normals(V, F)
     # with metric control the cut is the flattening within the clamps' reach (flatten_within)
     # scaled by 1 / (R g): tried first, kept if any patch is clamped (else the ARAP one over
-    # R g, then the plain ARAP flattening over R, unchanged for developable targets)
-    attempts: list[tuple[Flattening, MetricPlan | None]] = []
+    # R g, then the plain ARAP flattening over R, unchanged for developable targets). Each cut
+    # abandoned is recorded, (cut, reason), for the cut_fallback warning: the cut kept gives
+    # less of the target's metric than the one tried before it.
+    attempts: list[tuple[str, Flattening, MetricPlan | None]] = []
+    fallbacks: list[tuple[str, str]] = []
     if metric and plan is not None and curve is not None and plan.gain > 1:
         if within_reach:
             try:
                 within = flatten_within(surface, flat, plan.gain_max)
-                attempts.append((within, plan_metric(V, F, within.uv, curve)))
-            except ShrinkfoldError:
-                pass  # beyond the flattening's tolerance: the ARAP cut, clamped as it allows
-        attempts.append((flat, plan))
-    attempts.append((flat, None))
-    for used, used_plan in attempts:
+                attempts.append((WITHIN_REACH_CUT, within, plan_metric(V, F, within.uv, curve)))
+            except ShrinkfoldError as e:
+                # beyond the flattening's tolerance: the ARAP cut, clamped as it allows
+                fallbacks.append((WITHIN_REACH_CUT, _one_line(str(e))))
+        attempts.append((CLAMPED_ARAP_CUT, flat, plan))
+    attempts.append((PLAIN_ARAP_CUT, flat, None))
+    for label, used, used_plan in attempts:
         gain = 1.0 if used_plan is None else used_plan.gain
         cut_uv = center + (used.uv - center) @ stretch_matrix(cut_stretch).T / (R * gain)
         piece = _outline(cut_uv, boundary_loop(F))
@@ -226,10 +258,12 @@ def map_surface(
             codes, readings, saddles = _codes(
                 surface.source, sampler, piece, patch_size_mm, film, calibration, R
             )
-        except ShrinkfoldError:
+        except ShrinkfoldError as e:
             if used_plan is None:
                 raise
-            continue  # e.g. a phi beyond the calibration read over L R g: the plain layout
+            # e.g. a phi beyond the calibration read over L R g: the plain layout
+            fallbacks.append((label, _one_line(str(e))))
+            continue
         if used_plan is None:
             break
         assert curve is not None
@@ -237,6 +271,11 @@ def map_surface(
         if clamps:
             plan, flat = fitted, used
             break
+        fallbacks.append((label, NO_CLAMP_REASON))
+    if not clamps and all(reason == NO_CLAMP_REASON for _, reason in fallbacks):
+        # nothing to clamp (patch_clamps: not a dome, or too small a one): the plain cut is
+        # metric control's choice, not a fallback (the cylinder, the saddle, the flower)
+        fallbacks = []
     unclamped = None
     if not metric and plan is not None and curve is not None and plan.gain > 1:
         # metric control turned off: what a dome's patches would have needed of it
@@ -257,6 +296,7 @@ def map_surface(
         clamps=clamps,
         unclamped=unclamped,
         cut_stretch=cut_stretch,
+        fallbacks=tuple(f"{cut}: {reason}" for cut, reason in fallbacks),
     )
     if record:
         state.record(result)

@@ -1,5 +1,6 @@
 """What a surface mapping adds to the build folder: ``target.ply``, ``distortion.png`` and its
-entries of ``check.json`` (flattening figures, repairs, one warning per saddle patch)."""
+entries of ``check.json`` (flattening figures, repairs, the metric control's reach and the cuts
+it abandoned, one warning per saddle patch)."""
 
 from __future__ import annotations
 
@@ -13,7 +14,13 @@ from numpy.typing import NDArray
 from shrinkfold.checks import Check
 from shrinkfold.errors import atomic_write_bytes
 from shrinkfold.surface.flatten import Flattening
-from shrinkfold.surface.mapper import SurfaceMap, current
+from shrinkfold.surface.mapper import (
+    CLAMPED_ARAP_CUT,
+    PLAIN_ARAP_CUT,
+    WITHIN_REACH_CUT,
+    SurfaceMap,
+    current,
+)
 from shrinkfold.surface.mesh import TriSurface
 from shrinkfold.surface.metric import MetricPlan, curvature_share
 
@@ -127,6 +134,8 @@ def surface_checks(m: SurfaceMap | None = None) -> list[Check]:
     ]
     if m.surface.notes:
         out.append(Check("surface_repairs", True, "; ".join(m.surface.notes)))
+    if m.fallbacks:
+        out.append(cut_fallback_check(m))
     if m.metric is not None:
         out.append(metric_range_check(m.metric))
         out.append(curvature_reach_check(m.flat.conformal_range, m.metric.gain_max))
@@ -200,6 +209,22 @@ def curvature_reach_check(conformal_range: float, gain_max: float) -> Check:
         f"{need}; the clamps reach {100 * (gain_max - 1):.1f} %, so the fold can carry about "
         f"{100 * share:.0f} % of the target's Gaussian curvature and will be flatter "
         f"(docs/patterns.md, the reach)",
+        severity="warning",
+    )
+
+
+def cut_fallback_check(m: SurfaceMap) -> Check:
+    """The warning that metric control abandoned the cut(s) it tried first
+    (:attr:`.SurfaceMap.fallbacks`), naming the one kept: that one gives less of the target's
+    metric (the within-reach cut was made for the clamps, the plain one has none)."""
+    if m.clamps:
+        kept = WITHIN_REACH_CUT if m.flat.scale_band > 1.0 else CLAMPED_ARAP_CUT
+    else:
+        kept = PLAIN_ARAP_CUT
+    return Check(
+        "cut_fallback",
+        False,
+        f"metric control fell back: {'; '.join(m.fallbacks)}; kept {kept}",
         severity="warning",
     )
 
