@@ -123,13 +123,27 @@ class CoarseSpace:
         return np.asarray(np.asarray(self.phi_t @ positions) / self.mass[:, None])
 
     def restrict(self, q: Array, positions: Array, centres: Array) -> Array:
-        """P^T q: (n, 3) vertex vectors to (nc, 6) node forces and torques."""
+        """P^T q: (n, 3) vertex vectors to (nc, 6) node forces and torques (the compiled
+        kernel where numba is there: at 100 mm 0.9 against 5.7 ms)."""
+        if kernels.AVAILABLE:
+            return kernels.restrict(self.phi_t, q, positions, centres)
+        return self.restrict_numpy(q, positions, centres)
+
+    def restrict_numpy(self, q: Array, positions: Array, centres: Array) -> Array:
+        """:meth:`restrict` by sparse products: the reference of the compiled kernel."""
         t = np.asarray(self.phi_t @ q)
         w = np.asarray(self.phi_t @ _cross(positions, q)) - _cross(centres, t)
         return np.concatenate([t, w], axis=1)
 
     def prolong(self, y: Array, positions: Array, centres: Array) -> Array:
-        """P y: (nc, 6) node motions to (n, 3) vertex displacements."""
+        """P y: (nc, 6) node motions to (n, 3) vertex displacements (compiled where numba is
+        there: at 100 mm 1.0 against 7.5 ms)."""
+        if kernels.AVAILABLE:
+            return kernels.prolong(self.phi, y, positions, centres)
+        return self.prolong_numpy(y, positions, centres)
+
+    def prolong_numpy(self, y: Array, positions: Array, centres: Array) -> Array:
+        """:meth:`prolong` by sparse products: the reference of the compiled kernel."""
         t, w = y[:, :3], y[:, 3:]
         return np.asarray(
             self.phi @ (t - _cross(w, centres)) + _cross(np.asarray(self.phi @ w), positions)

@@ -241,6 +241,67 @@ def _csr_rows(
         out[row, 2] = s2
 
 
+def _restrict_rows(
+    indptr: NDArray[np.int32], indices: NDArray[np.int32], data: Array, q: Array,
+    positions: Array, centres: Array, out: Array,
+) -> None:  # fmt: skip
+    """The coarse space's P^T q (sim/coarse.py ``CoarseSpace.restrict``), a node per row of
+    phi^T (CSR: indptr, indices, data): out[c] (6,) = (sum phi q_v, sum phi x_v x q_v - c x t),
+    q, positions (n, 3), centres (nc, 3). One pass instead of two sparse products and the
+    three cross products' temporaries."""
+    for c in numba.prange(len(indptr) - 1):
+        t0 = 0.0
+        t1 = 0.0
+        t2 = 0.0
+        w0 = 0.0
+        w1 = 0.0
+        w2 = 0.0
+        for p in range(indptr[c], indptr[c + 1]):
+            v = indices[p]
+            f = data[p]
+            q0, q1, q2 = f * q[v, 0], f * q[v, 1], f * q[v, 2]
+            x0, x1, x2 = positions[v, 0], positions[v, 1], positions[v, 2]
+            t0 += q0
+            t1 += q1
+            t2 += q2
+            w0 += x1 * q2 - x2 * q1
+            w1 += x2 * q0 - x0 * q2
+            w2 += x0 * q1 - x1 * q0
+        c0, c1, c2 = centres[c, 0], centres[c, 1], centres[c, 2]
+        out[c, 0] = t0
+        out[c, 1] = t1
+        out[c, 2] = t2
+        out[c, 3] = w0 - (c1 * t2 - c2 * t1)
+        out[c, 4] = w1 - (c2 * t0 - c0 * t2)
+        out[c, 5] = w2 - (c0 * t1 - c1 * t0)
+
+
+def _prolong_rows(
+    indptr: NDArray[np.int32], indices: NDArray[np.int32], data: Array, y: Array,
+    positions: Array, centres: Array, out: Array,
+) -> None:  # fmt: skip
+    """The coarse space's P y (sim/coarse.py ``CoarseSpace.prolong``), a vertex per row of phi
+    (CSR): out[v] (3,) = sum_c phi_vc (t_c + w_c x (x_v - c_c)), y (nc, 6) = (t, w)."""
+    for v in numba.prange(len(indptr) - 1):
+        x0, x1, x2 = positions[v, 0], positions[v, 1], positions[v, 2]
+        s0 = 0.0
+        s1 = 0.0
+        s2 = 0.0
+        for p in range(indptr[v], indptr[v + 1]):
+            c = indices[p]
+            f = data[p]
+            r0 = x0 - centres[c, 0]
+            r1 = x1 - centres[c, 1]
+            r2 = x2 - centres[c, 2]
+            w0, w1, w2 = y[c, 3], y[c, 4], y[c, 5]
+            s0 += f * (y[c, 0] + w1 * r2 - w2 * r1)
+            s1 += f * (y[c, 1] + w2 * r0 - w0 * r2)
+            s2 += f * (y[c, 2] + w0 * r1 - w1 * r0)
+        out[v, 0] = s0
+        out[v, 1] = s1
+        out[v, 2] = s2
+
+
 def _sym_eig3(A: Array, w: Array, V: Array) -> None:
     """Eigenvalues w (3,) and eigenvectors V (3, 3, columns) of the symmetric 3 x 3 A by
     cyclic Jacobi rotations (A is overwritten), in no particular order."""
@@ -646,6 +707,8 @@ if AVAILABLE:
     _twist_kernel: Any = _parallel(_twist_elements)
     _cell_kernel: Any = _parallel(_cell_elements)
     _csr_kernel: Any = _parallel(_csr_rows)
+    _restrict_kernel: Any = _parallel(_restrict_rows)
+    _prolong_kernel: Any = _parallel(_prolong_rows)
 
 
 def _area_arrays(area: AreaTerm | None) -> tuple[Array, Array, Array]:
@@ -713,6 +776,43 @@ def csr_product(matrix: sp.csr_matrix, x: Array, out: Array) -> Array:
             f"{matrix.format} {matrix.shape}, x {x.shape}, out {out.shape}"
         )
     _csr_kernel(matrix.indptr, matrix.indices, matrix.data, np.ascontiguousarray(x), out)
+    return out
+
+
+def _hats_checked(hats: sp.csr_matrix, n_rows: int, vectors: Array, width: int) -> None:
+    """The bounds the restriction and prolongation kernels do not check."""
+    if hats.format != "csr" or hats.shape[0] != n_rows or vectors.shape != (hats.shape[1], width):
+        raise ValueError(
+            f"coarse transfer: CSR hats with {n_rows} rows and ({hats.shape[1]}, {width}) "
+            f"vectors, got {hats.format} {hats.shape} and {vectors.shape}"
+        )
+
+
+def restrict(phi_t: sp.csr_matrix, q: Array, positions: Array, centres: Array) -> Array:
+    """(nc, 6) the compiled ``CoarseSpace.restrict``: phi_t (nc, n) the hats' transpose (CSR),
+    q and positions (n, 3), centres (nc, 3) mm."""
+    _hats_checked(phi_t, len(centres), q, 3)
+    if positions.shape != q.shape:
+        raise ValueError(f"coarse transfer: positions {positions.shape} against q {q.shape}")
+    out = np.empty((len(centres), 6))
+    _restrict_kernel(
+        phi_t.indptr, phi_t.indices, phi_t.data, np.ascontiguousarray(q),
+        np.ascontiguousarray(positions), np.ascontiguousarray(centres), out,
+    )  # fmt: skip
+    return out
+
+
+def prolong(phi: sp.csr_matrix, y: Array, positions: Array, centres: Array) -> Array:
+    """(n, 3) the compiled ``CoarseSpace.prolong``: phi (n, nc) the hats (CSR), y (nc, 6) node
+    motions (translation, rotation), positions (n, 3), centres (nc, 3) mm."""
+    _hats_checked(phi, len(positions), y, 6)
+    if centres.shape != (len(y), 3):
+        raise ValueError(f"coarse transfer: centres {centres.shape} against y {y.shape}")
+    out = np.empty((len(positions), 3))
+    _prolong_kernel(
+        phi.indptr, phi.indices, phi.data, np.ascontiguousarray(y),
+        np.ascontiguousarray(positions), np.ascontiguousarray(centres), out,
+    )  # fmt: skip
     return out
 
 
@@ -787,6 +887,9 @@ def warm() -> float:
     scatter(centred, hexes, 8)
     csr_product(sp.identity(8, format="csr"), corners, np.empty((8, 3)))
     twist_factors(centred, centred)
+    hats = sp.csr_matrix(np.full((8, 4), 0.25))
+    restrict(hats.T.tocsr(), corners, corners, np.zeros((4, 3)))
+    prolong(hats, np.zeros((4, 6)), corners, np.zeros((4, 3)))
     return time.perf_counter() - t0
 
 

@@ -181,6 +181,34 @@ def test_coarse_cell_sums_match_the_numpy_reference(seed: int, ratio: int, poiss
         assert np.abs(A1 - A2).max() < 1e-10 * np.abs(A1).max()
 
 
+@settings(max_examples=10, deadline=None)
+@given(seed=st.integers(0, 10_000), ratio=st.integers(1, 5))
+def test_coarse_transfers_match_the_numpy_reference(seed: int, ratio: int) -> None:
+    """P^T q and P y by the compiled kernels against the sparse products, on a noisy fold."""
+    solver, x = noisy_fold(seed, 0.0, 0.02)
+    space = space_of(solver, ratio)
+    centres = space.centres(x)
+    rng = np.random.default_rng(seed)
+    q, y = rng.normal(size=x.shape), rng.normal(size=(space.n_nodes, 6))
+    r1, r2 = space.restrict_numpy(q, x, centres), space.restrict(q, x, centres)
+    assert np.abs(r1 - r2).max() < 1e-12 * np.abs(r1).max()
+    p1, p2 = space.prolong_numpy(y, x, centres), space.prolong(y, x, centres)
+    assert np.abs(p1 - p2).max() < 1e-12 * np.abs(p1).max()
+
+
+def test_coarse_transfers_refuse_mismatched_shapes() -> None:
+    """The kernels do not check their bounds, so their wrappers do."""
+    solver, x = noisy_fold(0, 0.0, 0.0)
+    space = space_of(solver, 2)
+    centres = space.centres(x)
+    with pytest.raises(ValueError, match="coarse transfer"):
+        kernels.restrict(space.phi_t, x[:-1], x[:-1], centres)
+    with pytest.raises(ValueError, match="coarse transfer"):
+        kernels.prolong(space.phi, np.zeros((space.n_nodes + 1, 6)), x, centres)
+    with pytest.raises(ValueError, match="coarse transfer"):
+        kernels.prolong(space.phi, np.zeros((space.n_nodes, 6)), x, centres[:-1])
+
+
 def test_numba_can_be_switched_off_and_the_fold_is_the_same() -> None:
     """SHRINKFOLD_NUMBA=0 selects the numpy paths: a coupon then folds to the same energy."""
     script = (
