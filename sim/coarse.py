@@ -124,7 +124,7 @@ class CoarseSpace:
 
     def restrict(self, q: Array, positions: Array, centres: Array) -> Array:
         """P^T q: (n, 3) vertex vectors to (nc, 6) node forces and torques (the compiled
-        kernel where numba is there: at 100 mm 0.9 against 5.7 ms)."""
+        kernel where numba is there: at 100 mm 1.5 against 5.5 ms)."""
         if kernels.AVAILABLE:
             return kernels.restrict(self.phi_t, q, positions, centres)
         return self.restrict_numpy(q, positions, centres)
@@ -137,7 +137,7 @@ class CoarseSpace:
 
     def prolong(self, y: Array, positions: Array, centres: Array) -> Array:
         """P y: (nc, 6) node motions to (n, 3) vertex displacements (compiled where numba is
-        there: at 100 mm 1.0 against 7.5 ms)."""
+        there: at 100 mm 2.1 against 5.1 ms)."""
         if kernels.AVAILABLE:
             return kernels.prolong(self.phi, y, positions, centres)
         return self.prolong_numpy(y, positions, centres)

@@ -248,7 +248,7 @@ def _restrict_rows(
     """The coarse space's P^T q (sim/coarse.py ``CoarseSpace.restrict``), a node per row of
     phi^T (CSR: indptr, indices, data): out[c] (6,) = (sum phi q_v, sum phi x_v x q_v - c x t),
     q, positions (n, 3), centres (nc, 3). One pass instead of two sparse products and the
-    three cross products' temporaries."""
+    two cross products' temporaries."""
     for c in numba.prange(len(indptr) - 1):
         t0 = 0.0
         t1 = 0.0
@@ -792,8 +792,11 @@ def restrict(phi_t: sp.csr_matrix, q: Array, positions: Array, centres: Array) -
     """(nc, 6) the compiled ``CoarseSpace.restrict``: phi_t (nc, n) the hats' transpose (CSR),
     q and positions (n, 3), centres (nc, 3) mm."""
     _hats_checked(phi_t, len(centres), q, 3)
-    if positions.shape != q.shape:
-        raise ValueError(f"coarse transfer: positions {positions.shape} against q {q.shape}")
+    if positions.shape != q.shape or centres.shape != (phi_t.shape[0], 3):
+        raise ValueError(
+            f"coarse transfer: positions {positions.shape} and centres {centres.shape} "
+            f"against q {q.shape}"
+        )
     out = np.empty((len(centres), 6))
     _restrict_kernel(
         phi_t.indptr, phi_t.indices, phi_t.data, np.ascontiguousarray(q),
@@ -806,8 +809,11 @@ def prolong(phi: sp.csr_matrix, y: Array, positions: Array, centres: Array) -> A
     """(n, 3) the compiled ``CoarseSpace.prolong``: phi (n, nc) the hats (CSR), y (nc, 6) node
     motions (translation, rotation), positions (n, 3), centres (nc, 3) mm."""
     _hats_checked(phi, len(positions), y, 6)
-    if centres.shape != (len(y), 3):
-        raise ValueError(f"coarse transfer: centres {centres.shape} against y {y.shape}")
+    if centres.shape != (len(y), 3) or positions.shape != (phi.shape[0], 3):
+        raise ValueError(
+            f"coarse transfer: centres {centres.shape} and positions {positions.shape} "
+            f"against y {y.shape}"
+        )
     out = np.empty((len(positions), 3))
     _prolong_kernel(
         phi.indptr, phi.indices, phi.data, np.ascontiguousarray(y),

@@ -477,6 +477,8 @@ def ramp_start(
     loop's ``solver_iterations``). Solved at the folding temperature from flat, the gentle
     bowl's open loop (its cut within the clamps' reach) found another equilibrium, 6.68 mm from
     the target against the ramp's 1.87."""
+    # the ramp's method, history and Newton-type H0 are SimSettings' (solve()'s defaults, which
+    # the loop's own solves use too)
     ramp = replace(
         SimSettings(),
         max_iterations=settings.solver_iterations,

@@ -227,6 +227,8 @@ def heating_ramp(
     temperature (L assembled from that step's model) instead of one made at the first and
     retargeted (:meth:`ShapeMatchingSolver.retarget`, L kept).
     """
+    if steps is not None and not 0 <= steps <= settings.ramp_steps:
+        raise ValueError(f"heating_ramp: steps {steps} not within 0..{settings.ramp_steps}")
     temperatures = profile.ramp(settings.ramp_steps)[:steps]
     positions = mesh.vertices.copy()
     solver: ShapeMatchingSolver | None = None

@@ -35,7 +35,13 @@ from shrinkfold.surface import state
 from shrinkfold.surface.flatten import Flattening, flatten, flatten_within
 from shrinkfold.surface.measure import PatchReading, Sampler, read_patch, stretch_matrix
 from shrinkfold.surface.mesh import TriSurface, vertex_areas, vertex_normals
-from shrinkfold.surface.metric import MetricPlan, patch_clamps, patch_scales, plan_metric
+from shrinkfold.surface.metric import (
+    MetricPlan,
+    clampable,
+    patch_clamps,
+    patch_scales,
+    plan_metric,
+)
 
 
 @dataclass(frozen=True)
@@ -272,8 +278,10 @@ def map_surface(
             plan, flat = fitted, used
             break
         fallbacks.append((label, NO_CLAMP_REASON))
-    if not clamps and all(reason == NO_CLAMP_REASON for _, reason in fallbacks):
-        # nothing to clamp (patch_clamps: not a dome, or too small a one): the plain cut is
+    if not clamps and (
+        all(reason == NO_CLAMP_REASON for _, reason in fallbacks) or not clampable(codes.patches)
+    ):
+        # nothing to clamp (not a dome, or too small a one, whatever the cut): the plain cut is
         # metric control's choice, not a fallback (the cylinder, the saddle, the flower)
         fallbacks = []
     unclamped = None

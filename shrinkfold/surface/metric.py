@@ -133,6 +133,17 @@ def curvature_share(conformal_range: float, gain_max: float) -> float:
     return float(max(0.0, np.log(max(gain_max, 1.0)) / np.log(conformal_range)))
 
 
+def clampable(patches: Iterable[Patch]) -> bool:
+    """Whether metric control may clamp a target coded as ``patches``: its curved patches are
+    mostly (:data:`MIN_DUAL_SHARE`) dual-axis, a dome, at least :data:`MIN_PATCHES_ACROSS`
+    patches across (:func:`patch_clamps`)."""
+    patches = list(patches)
+    curved = [p for p in patches if p.type != "flat"]
+    if not curved or sum(p.type == "dual_axis" for p in curved) < MIN_DUAL_SHARE * len(curved):
+        return False
+    return min(len({p.row for p in patches}), len({p.col for p in patches})) >= MIN_PATCHES_ACROSS
+
+
 def patch_clamps(
     plan: MetricPlan,
     patches: Iterable[Patch],
@@ -149,11 +160,7 @@ def patch_clamps(
     the bare shrink, would not match the cut's common gain; the result is then empty and the
     mapper keeps the plain layout."""
     L = patch_size_mm
-    patches = list(patches)
-    curved = [p for p in patches if p.type != "flat"]
-    if not curved or sum(p.type == "dual_axis" for p in curved) < MIN_DUAL_SHARE * len(curved):
-        return {}
-    if min(len({p.row for p in patches}), len({p.col for p in patches})) < MIN_PATCHES_ACROSS:
+    if not clampable(patches):
         return {}
     out: dict[tuple[int, int], float] = {}
     for key, s_p in scales.items():

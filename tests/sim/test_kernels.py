@@ -207,6 +207,10 @@ def test_coarse_transfers_refuse_mismatched_shapes() -> None:
         kernels.prolong(space.phi, np.zeros((space.n_nodes + 1, 6)), x, centres)
     with pytest.raises(ValueError, match="coarse transfer"):
         kernels.prolong(space.phi, np.zeros((space.n_nodes, 6)), x, centres[:-1])
+    with pytest.raises(ValueError, match="coarse transfer"):
+        kernels.restrict(space.phi_t, x, x, centres[:, :2])
+    with pytest.raises(ValueError, match="coarse transfer"):
+        kernels.prolong(space.phi, np.zeros((space.n_nodes, 6)), x[:, :2], centres)
 
 
 def test_numba_can_be_switched_off_and_the_fold_is_the_same() -> None:

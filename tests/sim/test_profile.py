@@ -8,11 +8,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 from PIL import Image
+from shrinkfold.sim.mesh import build_mesh
 from shrinkfold.sim.model import Material
 from shrinkfold.sim.stage import (
     SimSettings,
     frame_label,
+    heating_ramp,
     material_at,
+    material_from_calibration,
     run_simulation_stage,
     simulate_layout,
 )
@@ -159,3 +162,14 @@ def test_the_fold_grows_with_temperature_and_the_path_does_not_change_the_end() 
     assert fold.result.converged and linear.result.converged
     assert np.abs(fold.positions - linear.positions).max() < 1e-3
     assert np.ptp(fold.frames[2][:, 2]) < np.ptp(linear.frames[2][:, 2])  # 102 C vs 57 C
+
+
+@pytest.mark.parametrize("steps", [-1, 6])
+def test_the_heating_ramp_refuses_steps_outside_its_own(steps: int) -> None:
+    cal = load_calibration()
+    mesh = build_mesh(layout_from_codes(coupon()), 0.5)
+    ramp = heating_ramp(
+        mesh, material_from_calibration(cal), shrink_profile(cal), SimSettings(ramp_steps=5), steps
+    )
+    with pytest.raises(ValueError, match=r"steps -?\d+ not within 0\.\.5"):
+        next(ramp)

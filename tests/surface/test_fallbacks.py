@@ -14,7 +14,7 @@ from shrinkfold.surface.flatten import Flattening
 from shrinkfold.surface.mapper import map_surface
 from shrinkfold.surface.mesh import TriSurface
 from shrinkfold.surface.outputs import surface_checks
-from tests.surface.shapes import cap, cylinder
+from tests.surface.shapes import cap, cylinder, saddle
 
 
 def _fallback_json(m: mapper.SurfaceMap) -> list[dict[str, Any]]:
@@ -102,6 +102,20 @@ def test_nothing_to_clamp_and_the_first_cut_kept_are_no_fallback() -> None:
         assert m.fallbacks == ()
         assert not _fallback_json(m)
     assert m.clamps and m.flat.scale_band > 1.0
+
+
+def test_a_target_with_nothing_to_clamp_warns_of_no_fallback_even_when_a_cut_fails(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # a saddle is no dome (metric.clampable): whichever cut fails, no clamp was lost
+    def beyond(surface: TriSurface, start: Flattening, band: float) -> Flattening:
+        raise ShrinkfoldError("saddle: cannot be flattened within tolerance")
+
+    monkeypatch.setattr(mapper, "flatten_within", beyond)
+    m = map_surface(saddle(), name="t", patch_size_mm=10.0, record=False)
+    assert not m.clamps
+    assert m.fallbacks == ()
+    assert not _fallback_json(m)
 
 
 def test_a_reason_is_one_short_line() -> None:
