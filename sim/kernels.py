@@ -779,47 +779,42 @@ def csr_product(matrix: sp.csr_matrix, x: Array, out: Array) -> Array:
     return out
 
 
-def _hats_checked(hats: sp.csr_matrix, n_rows: int, vectors: Array, width: int) -> None:
-    """The bounds the restriction and prolongation kernels do not check."""
-    if hats.format != "csr" or hats.shape[0] != n_rows or vectors.shape != (hats.shape[1], width):
+def _transfer(
+    kernel: Any, hats: sp.csr_matrix, vectors: Array, positions: Array, centres: Array,
+    shapes: tuple[tuple[int, int], ...], out_shape: tuple[int, int],
+) -> Array:  # fmt: skip
+    """Run a coarse transfer kernel after checking the bounds it does not check: ``hats`` CSR
+    and (vectors, positions, centres) shaped as ``shapes``."""
+    got = (vectors.shape, positions.shape, centres.shape)
+    if hats.format != "csr" or got != shapes:
         raise ValueError(
-            f"coarse transfer: CSR hats with {n_rows} rows and ({hats.shape[1]}, {width}) "
-            f"vectors, got {hats.format} {hats.shape} and {vectors.shape}"
+            f"coarse transfer: CSR hats {hats.shape} need (vectors, positions, centres) "
+            f"{shapes}, got {hats.format} hats and {got}"
         )
+    out = np.empty(out_shape)
+    kernel(
+        hats.indptr, hats.indices, hats.data, np.ascontiguousarray(vectors),
+        np.ascontiguousarray(positions), np.ascontiguousarray(centres), out,
+    )  # fmt: skip
+    return out
 
 
 def restrict(phi_t: sp.csr_matrix, q: Array, positions: Array, centres: Array) -> Array:
     """(nc, 6) the compiled ``CoarseSpace.restrict``: phi_t (nc, n) the hats' transpose (CSR),
     q and positions (n, 3), centres (nc, 3) mm."""
-    _hats_checked(phi_t, len(centres), q, 3)
-    if positions.shape != q.shape or centres.shape != (phi_t.shape[0], 3):
-        raise ValueError(
-            f"coarse transfer: positions {positions.shape} and centres {centres.shape} "
-            f"against q {q.shape}"
-        )
-    out = np.empty((len(centres), 6))
-    _restrict_kernel(
-        phi_t.indptr, phi_t.indices, phi_t.data, np.ascontiguousarray(q),
-        np.ascontiguousarray(positions), np.ascontiguousarray(centres), out,
-    )  # fmt: skip
-    return out
+    nc, n = phi_t.shape
+    return _transfer(
+        _restrict_kernel, phi_t, q, positions, centres, ((n, 3),) * 2 + ((nc, 3),), (nc, 6)
+    )
 
 
 def prolong(phi: sp.csr_matrix, y: Array, positions: Array, centres: Array) -> Array:
     """(n, 3) the compiled ``CoarseSpace.prolong``: phi (n, nc) the hats (CSR), y (nc, 6) node
     motions (translation, rotation), positions (n, 3), centres (nc, 3) mm."""
-    _hats_checked(phi, len(positions), y, 6)
-    if centres.shape != (len(y), 3) or positions.shape != (phi.shape[0], 3):
-        raise ValueError(
-            f"coarse transfer: centres {centres.shape} and positions {positions.shape} "
-            f"against y {y.shape}"
-        )
-    out = np.empty((len(positions), 3))
-    _prolong_kernel(
-        phi.indptr, phi.indices, phi.data, np.ascontiguousarray(y),
-        np.ascontiguousarray(positions), np.ascontiguousarray(centres), out,
-    )  # fmt: skip
-    return out
+    n, nc = phi.shape
+    return _transfer(
+        _prolong_kernel, phi, y, positions, centres, ((nc, 6), (n, 3), (nc, 3)), (n, 3)
+    )
 
 
 def twist_factors(x: Array, targets: Array, project: bool = True) -> Array:
