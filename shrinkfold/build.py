@@ -312,12 +312,14 @@ def _optimize(
             cut_stretch=cut.stretch,
             within_reach=cut.within_reach,
         )
-        if cut.stretch is not None and again.clamps:
-            raise ShrinkfoldError("the stretched cut asks for clamps")
+        # a stretch is tried on one-axis parts only, which metric control never clamps
+        assert cut.stretch is None or not again.clamps
         remapped[cut] = again
         return resolve_patterns(again.codes, calibration, str(source), again)
 
-    dome = mapping.flat.scale_band > 1.0
+    from shrinkfold.surface.mapper import WITHIN_REACH_CUT
+
+    dome = mapping.kept_cut == WITHIN_REACH_CUT
     result = optimize(codes, calibration, target, settings, progress, remap, dome)
     if result.cut is not None:
         # the kept codes are the other cut's: its mapping is the one the build's flattening

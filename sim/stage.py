@@ -269,7 +269,6 @@ def simulate_layout(
     linear ramp from room temperature to 108 C)."""
     if profile is None:
         profile = linear_profile(FOLDING_TEMPERATURE_C, "no calibration")
-    temperatures = profile.ramp(settings.ramp_steps)
     if not check_memory(layout, settings) and settings.hessian_every:
         progress("simulation: not enough memory for the Newton-type preconditioner; using L^-1")
         settings = replace(settings, hessian_every=0)
@@ -279,10 +278,12 @@ def simulate_layout(
         f"({settings.element_mm:g} mm elements)"
     )
     frames = [mesh.vertices.copy()]
+    temperatures: list[float] = []
     total = 0
     result: SolveResult | None = None
     for done in heating_ramp(mesh, material, profile, settings):
         result, temperature = done.result, done.temperature_c
+        temperatures.append(temperature)
         total += result.iterations
         frames.append(result.state.positions.copy())
         status = (

@@ -100,6 +100,13 @@ class SurfaceMap:
     fallbacks: tuple[str, ...] = ()
 
     @property
+    def kept_cut(self) -> str:
+        """Which of the cuts :func:`map_surface` tries was kept (WITHIN_REACH_CUT, ...)."""
+        if not self.clamps:
+            return PLAIN_ARAP_CUT
+        return WITHIN_REACH_CUT if self.flat.scale_band > 1.0 else CLAMPED_ARAP_CUT
+
+    @property
     def gain(self) -> float:
         """g, the cut film's extra factor (cut = flat / (R g)); 1 without clamps."""
         return self.metric.gain if self.metric is not None else 1.0
@@ -255,10 +262,11 @@ def map_surface(
                 fallbacks.append((WITHIN_REACH_CUT, _one_line(str(e))))
         attempts.append((CLAMPED_ARAP_CUT, flat, plan))
     attempts.append((PLAIN_ARAP_CUT, flat, None))
+    stretch_t, loop = stretch_matrix(cut_stretch).T, boundary_loop(F)
     for label, used, used_plan in attempts:
         gain = 1.0 if used_plan is None else used_plan.gain
-        cut_uv = center + (used.uv - center) @ stretch_matrix(cut_stretch).T / (R * gain)
-        piece = _outline(cut_uv, boundary_loop(F))
+        cut_uv = center + (used.uv - center) @ stretch_t / (R * gain)
+        piece = _outline(cut_uv, loop)
         sampler = Sampler(used.uv, V, F, normals, center, R * gain, cut_stretch)
         try:
             codes, readings, saddles = _codes(

@@ -130,7 +130,7 @@ def curvature_share(conformal_range: float, gain_max: float) -> float:
     lengths can carry: the bowl 0.29, the gentle bowl 0.39 (docs/patterns.md, the reach)."""
     if conformal_range <= 1.0 or gain_max >= conformal_range:
         return 1.0
-    return float(max(0.0, np.log(max(gain_max, 1.0)) / np.log(conformal_range)))
+    return float(max(0.0, np.log(gain_max) / np.log(conformal_range)))
 
 
 def clampable(patches: Iterable[Patch]) -> bool:

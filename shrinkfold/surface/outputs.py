@@ -14,13 +14,7 @@ from numpy.typing import NDArray
 from shrinkfold.checks import Check
 from shrinkfold.errors import atomic_write_bytes
 from shrinkfold.surface.flatten import Flattening
-from shrinkfold.surface.mapper import (
-    CLAMPED_ARAP_CUT,
-    PLAIN_ARAP_CUT,
-    WITHIN_REACH_CUT,
-    SurfaceMap,
-    current,
-)
+from shrinkfold.surface.mapper import SurfaceMap, current
 from shrinkfold.surface.mesh import TriSurface
 from shrinkfold.surface.metric import MetricPlan, curvature_share
 
@@ -217,14 +211,10 @@ def cut_fallback_check(m: SurfaceMap) -> Check:
     """The warning that metric control abandoned the cut(s) it tried first
     (:attr:`.SurfaceMap.fallbacks`), naming the one kept: that one gives less of the target's
     metric (the within-reach cut was made for the clamps, the plain one has none)."""
-    if m.clamps:
-        kept = WITHIN_REACH_CUT if m.flat.scale_band > 1.0 else CLAMPED_ARAP_CUT
-    else:
-        kept = PLAIN_ARAP_CUT
     return Check(
         "cut_fallback",
         False,
-        f"metric control fell back: {'; '.join(m.fallbacks)}; kept {kept}",
+        f"metric control fell back: {'; '.join(m.fallbacks)}; kept {m.kept_cut}",
         severity="warning",
     )
 
