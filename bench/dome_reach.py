@@ -30,7 +30,6 @@ With ``--json`` the last stdout line is one JSON object: ``{"designs": [{"design
 from __future__ import annotations
 
 import argparse
-import inspect
 import json
 import math
 from pathlib import Path
@@ -40,7 +39,7 @@ import numpy as np
 from shrinkfold.sim.metrics import fold_distance
 
 from shrinkfold.calibration import load_calibration
-from shrinkfold.design import script_build_function
+from shrinkfold.design import design_parameters, script_build_function
 from shrinkfold.surface.analytic import HeightField, disk
 from shrinkfold.surface.flatten import flatten
 from shrinkfold.surface.metric import curvature_share
@@ -62,9 +61,10 @@ def cap(sphere_mm: float, geodesic_mm: float, spacing_mm: float = 0.5) -> Height
 
 def reach_row(name: str, gain_max: float) -> dict[str, Any]:
     """The figures of design ``name``'s cap (its build() defaults)."""
-    defaults = inspect.signature(script_build_function(ROOT / "designs" / f"{name}.py")).parameters
-    diameter = float(defaults["diameter_mm"].default)
-    depth = float(defaults["depth_mm"].default)
+    build = script_build_function(ROOT / "designs" / f"{name}.py")
+    defaults = {p.name: p.default for p in design_parameters(build)}
+    diameter = float(defaults["diameter_mm"])
+    depth = float(defaults["depth_mm"])
     a = diameter / 2
     sphere = (a * a + depth * depth) / (2 * depth)
     geodesic = sphere * math.asin(a / sphere)

@@ -27,12 +27,13 @@ from shrinkfold.layout import layout_from_codes
 PATCH_MM = 10.0
 
 
-def benchmark_codes(size_mm: float) -> Codes:
+def benchmark_codes(size_mm: float, rows: int | None = None, cols: int | None = None) -> Codes:
+    """The benchmark film's codes: S x S mm, or ``rows`` x ``cols`` of its 10 mm patches."""
     cal = load_calibration()
     n = max(1, round(size_mm / PATCH_MM))
     patches = []
-    for r in range(n):
-        for c in range(n):
+    for r in range(n if rows is None else rows):
+        for c in range(n if cols is None else cols):
             axis = 0.0 if (r + c) % 2 == 0 else 90.0  # axis 0: bars run along y
             patches.append(
                 Patch(
