@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import math
 import platform
 import sys
 import time
@@ -30,7 +29,12 @@ from shrinkfold.codes import (
     write_codes,
 )
 from shrinkfold.design import run_design_script
-from shrinkfold.errors import ShrinkfoldError, atomic_directory, atomic_write_text
+from shrinkfold.errors import (
+    ShrinkfoldError,
+    atomic_directory,
+    atomic_write_text,
+    check_positive_mm,
+)
 from shrinkfold.layout import (
     Layout,
     attach_clamps,
@@ -291,7 +295,9 @@ def _optimize(
     from shrinkfold.sim.optimize import Cut, OptimizeSettings, optimize
 
     settings = OptimizeSettings(
-        element_mm=options.element_mm or OptimizeSettings.element_mm,
+        element_mm=(
+            OptimizeSettings.element_mm if options.element_mm is None else options.element_mm
+        ),
         tolerance_mm=options.tolerance_mm,
     )
     target = (mapping.surface.vertices, mapping.surface.faces)
@@ -427,10 +433,9 @@ def build(source: Path | str, options: BuildOptions, progress: Progress = _quiet
     if options.tolerance_mm is not None:
         if not options.optimize:
             raise ShrinkfoldError("--tolerance-mm sets the stop of --optimize: add --optimize")
-        if not math.isfinite(options.tolerance_mm) or options.tolerance_mm <= 0:
-            raise ShrinkfoldError(
-                f"--tolerance-mm {options.tolerance_mm:g}: must be a finite number > 0 (mm)"
-            )
+        check_positive_mm("--tolerance-mm", options.tolerance_mm)
+    if options.element_mm is not None:  # before any stage runs, not when the mesh is made
+        check_positive_mm("--element-mm", options.element_mm)
     if options.units != "mm" and source.suffix.lower() in (".py", ".json"):
         raise ShrinkfoldError(
             f"--units {options.units}: {source} is in mm by definition (units apply to surfaces)"

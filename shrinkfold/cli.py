@@ -8,7 +8,9 @@ from __future__ import annotations
 import argparse
 import contextlib
 import io
+import signal
 import sys
+import threading
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -373,17 +375,35 @@ def _cmd_new(args: argparse.Namespace) -> int:
     return 0
 
 
+class Terminated(BaseException):
+    """SIGTERM, raised where the process is so that every atomic output is cleaned up as on
+    Ctrl-C (a BaseException: no ``except Exception`` swallows it)."""
+
+
+def _terminate(signum: int, frame: object) -> None:
+    raise Terminated
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the console script and of ``python -m shrinkfold``."""
     parser = make_parser()
     args = parser.parse_args(argv)
     # the command a build records: called in a process of its own (regen, tests), the one given
     args.argv = list(sys.argv) if argv is None else ["shrinkfold", *map(str, argv)]
+    # SIGTERM cleans up like Ctrl-C (signal handlers can only be set from the main thread)
+    on_main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _terminate) if on_main else None
     try:
         return int(args.run(args))
     except KeyboardInterrupt:
         print("shrinkfold: error: interrupted", file=sys.stderr)
         return 130
+    except Terminated:
+        print(
+            "shrinkfold: error: terminated (SIGTERM); the outputs were left as they were",
+            file=sys.stderr,
+        )
+        return 128 + signal.SIGTERM
     except Exception as exc:
         from shrinkfold.errors import ShrinkfoldError
 
@@ -391,6 +411,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise
         if isinstance(exc, ShrinkfoldError):
             print(f"shrinkfold: error: {exc}", file=sys.stderr)
+        elif isinstance(exc, OSError) and exc.filename is not None:
+            # a path that cannot be read or written (a file where a folder should be, a
+            # folder given as a file, no such folder, no permission): the path and the reason
+            print(f"shrinkfold: error: {exc.filename}: {exc.strerror or exc}", file=sys.stderr)
         else:
             message = " ".join(str(exc).split()) or "no message"
             print(
@@ -399,6 +423,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                 file=sys.stderr,
             )
         return 1
+    finally:
+        if on_main:
+            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":  # pragma: no cover

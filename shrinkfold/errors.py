@@ -7,6 +7,7 @@ where (file, patch, line, check). The CLI prints it as ``shrinkfold: error: <mes
 from __future__ import annotations
 
 import contextlib
+import math
 import os
 import shutil
 import tempfile
@@ -21,9 +22,41 @@ class ShrinkfoldError(Exception):
         super().__init__(" ".join(message.split()))
 
 
+def check_positive_mm(option: str, value: float) -> None:
+    """Refuse an option's length unless it is a finite number > 0 (mm)."""
+    if not math.isfinite(value) or value <= 0:
+        raise ShrinkfoldError(f"{option} {value:g}: must be a finite number > 0 (mm)")
+
+
 def where_patch(row: int, col: int) -> str:
     """The one spelling of a patch position in messages: ``patch (row, col)``."""
     return f"patch ({row}, {col})"
+
+
+@contextlib.contextmanager
+def _writing(target: Path) -> Iterator[None]:
+    """Report an OSError while making ``target``'s folder or temporary as a user error that
+    names ``target`` (not the temporary): a file where a folder should be, no permission."""
+    try:
+        yield
+    except OSError as exc:
+        # name the folder in the way (a file where it should be), never the temporary
+        blocked = exc.filename is not None and Path(exc.filename) in target.parents
+        where = f" ({exc.filename})" if blocked else ""
+        raise ShrinkfoldError(f"{target}: cannot write here: {exc.strerror or exc}{where}") from exc
+
+
+def _umask() -> int:
+    """The process's umask (read by setting it and putting it back)."""
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def publish_mode(path: Path | str, folder: bool = False) -> None:
+    """Give a temporary file or folder the mode a plain ``open``/``mkdir`` would have (under
+    the umask): ``tempfile`` makes them private (0600 / 0700), and the rename would keep that."""
+    os.chmod(path, (0o777 if folder else 0o666) & ~_umask())
 
 
 @contextlib.contextmanager
@@ -34,9 +67,13 @@ def atomic_directory(out: Path) -> Iterator[Path]:
     complete, then one rename swaps it in.
     """
     out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
+    if out.exists() and not out.is_dir():
+        raise ShrinkfoldError(f"{out}: exists and is not a folder")
+    with _writing(out):
+        out.parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
     try:
+        publish_mode(tmp, folder=True)
         yield tmp
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
@@ -56,11 +93,15 @@ def atomic_directory(out: Path) -> Iterator[Path]:
 def atomic_write_bytes(path: Path, data: bytes) -> None:
     """Write ``data`` to ``path`` through a temporary file and a rename."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    if path.is_dir():
+        raise ShrinkfoldError(f"{path}: is a folder; give a file name")
+    with _writing(path):
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
     try:
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
+        publish_mode(tmp)
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):

@@ -10,7 +10,7 @@ from shrinkfold.sim.stage import SimSettings, run_simulation_stage
 
 from shrinkfold.calibration import parse_calibration
 from shrinkfold.codes import read_codes
-from shrinkfold.errors import ShrinkfoldError
+from shrinkfold.errors import ShrinkfoldError, check_positive_mm
 from shrinkfold.layout import read_layout
 
 
@@ -22,6 +22,8 @@ def simulate_folder(
     Raises:
         ShrinkfoldError: ``out`` is not a build folder.
     """
+    if element_mm is not None:
+        check_positive_mm("--element-mm", element_mm)
     out = Path(out)
     for name in ("codes.json", "layout.json", "calibration.toml"):
         if not (out / name).is_file():
@@ -34,5 +36,5 @@ def simulate_folder(
     calibration = parse_calibration(text, str(out / "calibration.toml")).for_patch_size(
         codes.patch_size_mm
     )
-    settings = SimSettings(element_mm=element_mm or SimSettings.element_mm)
+    settings = SimSettings(element_mm=SimSettings.element_mm if element_mm is None else element_mm)
     return run_simulation_stage(out, codes, layout, calibration, settings, progress, out.name)

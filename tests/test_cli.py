@@ -321,3 +321,77 @@ def test_codes_command_writes_resolved_codes(cli, tmp_path: Path) -> None:  # ty
     assert run.returncode == 0, run.stderr
     doc = json.loads((tmp_path / "c.json").read_text())
     assert len(doc["patches"]) == 12 and all("pattern" in p for p in doc["patches"])
+
+
+def test_element_edge_is_checked_before_any_stage(cli, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    out = tmp_path / "out"
+    for bad in ("0", "nan", "-1"):
+        run = cli("build", COUPONS, "-o", out, "--element-mm", bad, sim=True)
+        assert_one_line_error(run, f"--element-mm {bad}", "must be a finite number > 0")
+        assert not out.exists() and not list(tmp_path.glob(".out.tmp-*"))
+    # simulate OUT refuses it before reading the folder (0 used to fall back to 0.5 mm)
+    assert_one_line_error(cli("simulate", tmp_path, "--element-mm", "0"), "--element-mm 0")
+
+
+def test_unwritable_output_paths_name_the_path(cli, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    blocker = tmp_path / "taken.json"
+    blocker.write_text("{}")
+    run = cli("build", COUPONS, "-o", blocker / "out", "--skip", "sim,masks")
+    assert_one_line_error(run, f"{blocker / 'out'}: cannot write here", f"({blocker})")
+    folder = tmp_path / "a_folder"
+    folder.mkdir()
+    run = cli("codes", COUPONS, "-o", folder)
+    assert_one_line_error(run, f"{folder}: is a folder")
+    assert "internal error" not in run.stderr and ".tmp" not in run.stderr
+    assert list(folder.iterdir()) == []
+
+
+def test_outputs_get_the_umask_modes(cli, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    import os
+    import stat
+
+    old = os.umask(0o022)  # the subprocess inherits it
+    try:
+        out = tmp_path / "out"
+        assert cli("build", COUPONS, "-o", out, "--skip", "sim,masks").returncode == 0
+        codes = tmp_path / "codes.json"
+        assert cli("codes", COUPONS, "-o", codes).returncode == 0
+    finally:
+        os.umask(old)
+    # tempfile makes its folders 0700 and files 0600; the renamed outputs must not stay so
+    assert stat.S_IMODE(out.stat().st_mode) == 0o755
+    assert stat.S_IMODE((out / "codes.json").stat().st_mode) == 0o644
+    assert stat.S_IMODE(codes.stat().st_mode) == 0o644
+
+
+def test_sigterm_cleans_up_like_ctrl_c(tmp_path: Path) -> None:
+    import signal
+    import time
+
+    out = tmp_path / "bowl"
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "shrinkfold",
+            "build",
+            str(ROOT / "designs" / "bowl.py"),
+            "-o",
+            str(out),
+            "--skip",
+            "masks",
+        ],
+        cwd=tmp_path,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    deadline = time.monotonic() + 120
+    while not list(tmp_path.glob(".bowl.tmp-*")) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert list(tmp_path.glob(".bowl.tmp-*")), "the build never made its temporary folder"
+    time.sleep(1.0)  # into the CAD or the simulation, where the folder has files
+    proc.send_signal(signal.SIGTERM)
+    _, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 128 + signal.SIGTERM, stderr
+    assert stderr.strip().splitlines()[-1].startswith("shrinkfold: error: terminated (SIGTERM)")
+    assert not out.exists() and not list(tmp_path.glob(".bowl.*")), list(tmp_path.iterdir())

@@ -139,6 +139,22 @@ def _status(ok: bool, severity: str = "error") -> str:
     return '<span class="fail">failed</span>'
 
 
+def _checks_summary(check: dict[str, Any]) -> str:
+    """The Summary's checks cell: ok or failed, and the warnings by name (they say why a fold
+    falls short, so they belong where the reader looks first), linked to the Checks table."""
+    warnings = [
+        str(c.get("name", ""))
+        for c in check.get("checks", [])
+        if not c.get("ok") and c.get("severity", "error") != "error"
+    ]
+    cell = _status(bool(check.get("ok")))
+    if warnings:
+        count = f"{len(warnings)} warning{'s' if len(warnings) > 1 else ''}"
+        names = ", ".join(escape(n) for n in warnings)
+        cell += f', <a href="#checks"><span class="warn">{count}</span></a>: {names}'
+    return cell
+
+
 def _patch_rows(codes: dict[str, Any], metrics: dict[str, Any] | None) -> tuple[str, int]:
     """The per-patch table (phi and in-plane shrink designed vs predicted) and the number of
     patches off by more than :data:`PHI_TOLERANCE` in phi."""
@@ -293,7 +309,7 @@ def report_html(folder: Path, name: str) -> str:
     hausdorff = (metrics or {}).get("hausdorff_mm")
     patches_html, off = _patch_rows(codes, metrics)
     summary_rows = [
-        ["checks", _status(bool(check.get("ok")))],
+        ["checks", _checks_summary(check)],
         ["patches", str(len(codes.get("patches", [])))],
         [
             "simulation",

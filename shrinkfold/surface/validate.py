@@ -21,6 +21,9 @@ from shrinkfold.surface.mesh import MM_PER_UNIT, TriSurface, face_areas
 
 #: A surface whose largest extent is below this (mm) is too small to be a film part: likely units.
 MIN_EXTENT_MM: Final = 1.0
+#: A surface whose largest extent is above this (mm) is far beyond any printer's field (the 4K
+#: profile's is 192 mm): likely units, and mapping it would lay out millions of patches.
+MAX_EXTENT_MM: Final = 2000.0
 #: Vertices closer than this fraction of the largest extent are merged.
 MERGE_REL_TOL: Final = 1e-7
 #: Triangles with area below this fraction of (largest extent)^2 are degenerate.
@@ -34,10 +37,13 @@ def _fmt(p: NDArray[np.float64]) -> str:
 
 
 def _units_hint(extent: float, units: str) -> str:
-    for name in ("m", "cm", "in"):
+    for name in ("mm", "m", "cm", "in"):
+        if name == units:
+            continue
         scaled = extent * MM_PER_UNIT[name] / MM_PER_UNIT[units]
-        if 5.0 <= scaled <= 2000.0:
-            return f"is the file in {'metres' if name == 'm' else name}? pass --units {name}"
+        if 5.0 <= scaled <= MAX_EXTENT_MM:
+            spelled = {"m": "metres", "mm": "millimetres"}.get(name, name)
+            return f"is the file in {spelled}? pass --units {name}"
     return "is it in the right units? pass --units"
 
 
@@ -84,6 +90,11 @@ def validate_surface(surface: TriSurface, units: str = "mm") -> TriSurface:
     if extent < MIN_EXTENT_MM:
         raise ShrinkfoldError(
             f"{src}: largest extent {extent:.3g} mm: {_units_hint(extent, units)}"
+        )
+    if extent > MAX_EXTENT_MM:
+        raise ShrinkfoldError(
+            f"{src}: largest extent {extent:.0f} mm, over the {MAX_EXTENT_MM:g} mm a film part "
+            f"can have: {_units_hint(extent, units)}"
         )
 
     # Merge duplicate vertices (STL and CAD tessellations repeat them per triangle).

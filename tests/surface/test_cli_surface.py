@@ -80,6 +80,10 @@ def _bad_cases(tmp: Path) -> list[tuple[Path, list[str], str]]:
     m = tmp / "metres.stl"
     write_stl(m, TriSurface(V / 1000.0, F, "m"))
     cases.append((m, [], "is the file in metres? pass --units m"))
+    # a millimetre file read in metres: refused at once (it used to lay out millions of patches)
+    mm = tmp / "millimetres.stl"
+    write_stl(mm, TriSurface(V, F, "mm"))
+    cases.append((mm, ["--units", "m"], "is the file in millimetres? pass --units mm"))
     # two components
     two = tmp / "two.stl"
     write_stl(
@@ -120,7 +124,7 @@ def _bad_cases(tmp: Path) -> list[tuple[Path, list[str], str]]:
     return cases
 
 
-@pytest.mark.parametrize("index", range(11))
+@pytest.mark.parametrize("index", range(12))
 def test_bad_surface_inputs(cli: Callable[..., object], tmp_path: Path, index: int) -> None:
     src, extra, message = _bad_cases(tmp_path)[index]
     out = tmp_path / "out"
