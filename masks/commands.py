@@ -24,7 +24,11 @@ def register(subparsers: Any, common: argparse.ArgumentParser) -> None:
         "<side>.job.json, outline.svg and outline.dxf into OUT.",
     )
     m.add_argument("out", type=Path, metavar="OUT")
-    m.add_argument("--printer", metavar="NAME|FILE", help="printer profile (default mipsl_1080p)")
+    m.add_argument(
+        "--printer",
+        metavar="NAME|FILE",
+        help="printer profile (default: the build's, else mipsl_1080p)",
+    )
     m.set_defaults(run=_cmd_masks)
 
     p = subparsers.add_parser(
@@ -97,20 +101,44 @@ def _cmd_masks(args: argparse.Namespace) -> int:
     from shrinkfold.masks.profile import load_profile
     from shrinkfold.masks.stage import rewrite_masks
 
+    from shrinkfold.checks import check_printer_field
     from shrinkfold.errors import ShrinkfoldError
     from shrinkfold.layout import read_layout
+    from shrinkfold.report.html import refresh_record
 
     out: Path = args.out
     if not (out / "layout.json").is_file():
         raise ShrinkfoldError(f"{out}: no layout.json (is it a build folder?)")
     layout = read_layout(out / "layout.json")
-    profile = load_profile(args.printer)
+    profile = load_profile(args.printer or _build_printer(out))
     checks = rewrite_masks(out, layout, profile, _say(args.quiet), design=out.name)
+    field = check_printer_field(layout, profile.field_mm, profile.name)
+    refresh_record(out, [field, *checks])
     for c in checks:
         if not args.quiet:
             print(f"{c.name}: {c.detail}", file=sys.stderr)
     print(out)
     return 0
+
+
+def _build_printer(out: Path) -> str | None:
+    """The printer profile the build of ``out`` used (its jobs' record: the profile file where
+    it still exists, a relative one taken from the build's own working folder, else its
+    name), or None for the default."""
+    try:
+        cwd = Path(json.loads((out / "provenance.json").read_text())["cwd"])
+    except (OSError, ValueError, KeyError, TypeError):
+        cwd = Path.cwd()
+    for side in ("top", "bottom"):
+        try:
+            printer = json.loads((out / f"{side}.job.json").read_text())["printer"]
+            name, source = str(printer["name"]), printer.get("source")
+        except (OSError, ValueError, KeyError, TypeError, AttributeError):
+            continue
+        if isinstance(source, str) and (cwd / source).is_file():
+            return str(cwd / source)
+        return name
+    return None
 
 
 def _cmd_job_inspect(args: argparse.Namespace) -> int:

@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, Final
 
 from shrinkfold.calibration import Calibration, assign_patterns, load_calibration
-from shrinkfold.checks import Check, first_failure, layout_checks, summary
+from shrinkfold.checks import Check, first_failure, layout_checks, simulation_check, summary
 from shrinkfold.codes import (
     Codes,
     codes_to_json,
@@ -265,16 +265,8 @@ def _simulate(
             progress(f"simulation: {element:g} mm elements to resolve a {narrow[0]:.3f} mm bar")
     settings = SimSettings(element_mm=element)
     metrics = run_simulation_stage(folder, codes, layout, calibration, settings, progress, name)
-    if metrics["converged"]:
-        return [Check("simulation", True, f"converged in {metrics['iterations']} iterations")]
     return [
-        Check(
-            "simulation",
-            False,
-            f"the fold did not converge within {settings.max_iterations} iterations per "
-            f"heating step; metrics.json says converged: false",
-            severity="warning",
-        )
+        simulation_check(bool(metrics["converged"]), metrics["iterations"], settings.max_iterations)
     ]
 
 

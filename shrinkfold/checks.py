@@ -288,6 +288,30 @@ def write_checks(checks: Iterable[Check], path: Path) -> None:
     atomic_write_text(path, json.dumps(summary(list(checks)), indent=1) + "\n")
 
 
+def replace_checks(path: Path, checks: Sequence[Check]) -> None:
+    """Put ``checks`` into the ``check.json`` at ``path`` in place of the entries of the same
+    names (a stage run again on a build folder: ``masks OUT``, ``simulate OUT``); the others
+    stay, in their order. A folder without a check.json gets one of these checks alone."""
+    names = {c.name for c in checks}
+    old = read_checks(path) if path.exists() else []
+    at = next((i for i, c in enumerate(old) if c.name in names), len(old))
+    kept = [c for c in old if c.name not in names]
+    write_checks([*kept[:at], *checks, *kept[at:]], path)
+
+
+def simulation_check(converged: bool, iterations: int, max_iterations: int) -> Check:
+    """The ``simulation`` entry: converged, or a warning that never pretends it did."""
+    if converged:
+        return Check("simulation", True, f"converged in {iterations} iterations")
+    return Check(
+        "simulation",
+        False,
+        f"the fold did not converge within {max_iterations} iterations per heating step; "
+        f"metrics.json says converged: false",
+        severity="warning",
+    )
+
+
 def read_checks(path: Path) -> list[Check]:
     """The checks of a ``check.json`` that :func:`write_checks` wrote.
 

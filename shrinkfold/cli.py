@@ -375,9 +375,10 @@ def _cmd_new(args: argparse.Namespace) -> int:
     return 0
 
 
-class Terminated(BaseException):
-    """SIGTERM, raised where the process is so that every atomic output is cleaned up as on
-    Ctrl-C (a BaseException: no ``except Exception`` swallows it)."""
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where the process is so that it unwinds as on Ctrl-C: atomic outputs
+    are cleaned up, and a print blanks the projector and stops the printer (they catch
+    KeyboardInterrupt; no ``except Exception`` swallows it)."""
 
 
 def _terminate(signum: int, frame: object) -> None:
@@ -395,15 +396,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     previous = signal.signal(signal.SIGTERM, _terminate) if on_main else None
     try:
         return int(args.run(args))
+    except Terminated:
+        print("shrinkfold: error: terminated (SIGTERM)", file=sys.stderr)
+        return 128 + signal.SIGTERM
     except KeyboardInterrupt:
         print("shrinkfold: error: interrupted", file=sys.stderr)
         return 130
-    except Terminated:
-        print(
-            "shrinkfold: error: terminated (SIGTERM); the outputs were left as they were",
-            file=sys.stderr,
-        )
-        return 128 + signal.SIGTERM
     except Exception as exc:
         from shrinkfold.errors import ShrinkfoldError
 
@@ -424,7 +422,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             )
         return 1
     finally:
-        if on_main:
+        if on_main and previous is not None:  # None: a handler set outside Python
             signal.signal(signal.SIGTERM, previous)
 
 

@@ -657,15 +657,19 @@ def layout_from_codes(codes: Codes) -> Layout:
     )
 
 
+def film_areas(codes: Codes) -> dict[tuple[int, int], float]:
+    """The film's area in each patch's square, mm^2 (L^2 where there is no outline)."""
+    L = codes.patch_size_mm
+    if not codes.outline:
+        return {p.key: L * L for p in codes.patches}
+    film = cross_section(piece_polygon(p) for p in codes.outline)
+    return {p.key: (square(p.center_mm, L) ^ film).area() for p in codes.patches}
+
+
 def clipped_flags(codes: Codes) -> dict[tuple[int, int], bool]:
     """Which patches the film outline cuts (their square is not wholly film)."""
-    if not codes.outline:
-        return {p.key: False for p in codes.patches}
-    film = cross_section(piece_polygon(p) for p in codes.outline)
     L = codes.patch_size_mm
-    return {
-        p.key: (square(p.center_mm, L) ^ film).area() < L * L - AREA_EPS_MM2 for p in codes.patches
-    }
+    return {key: area < L * L - AREA_EPS_MM2 for key, area in film_areas(codes).items()}
 
 
 # ----------------------------------------------------------------------------------------------

@@ -9,9 +9,11 @@ from typing import Any
 from shrinkfold.sim.stage import SimSettings, run_simulation_stage
 
 from shrinkfold.calibration import parse_calibration
+from shrinkfold.checks import simulation_check
 from shrinkfold.codes import read_codes
 from shrinkfold.errors import ShrinkfoldError, check_positive_mm
 from shrinkfold.layout import read_layout
+from shrinkfold.report.html import refresh_record
 
 
 def simulate_folder(
@@ -37,4 +39,9 @@ def simulate_folder(
         codes.patch_size_mm
     )
     settings = SimSettings(element_mm=SimSettings.element_mm if element_mm is None else element_mm)
-    return run_simulation_stage(out, codes, layout, calibration, settings, progress, out.name)
+    metrics = run_simulation_stage(out, codes, layout, calibration, settings, progress, out.name)
+    check = simulation_check(
+        bool(metrics["converged"]), metrics["iterations"], settings.max_iterations
+    )
+    refresh_record(out, [check])
+    return metrics

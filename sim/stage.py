@@ -46,7 +46,7 @@ from shrinkfold.calibration import Calibration
 from shrinkfold.clamp import ClampCurve
 from shrinkfold.codes import Codes, Patch
 from shrinkfold.errors import ShrinkfoldError, atomic_write_bytes, atomic_write_text
-from shrinkfold.layout import Layout
+from shrinkfold.layout import Layout, film_areas
 from shrinkfold.lookup import reads_as_part
 from shrinkfold.profile_data import (
     FOLDING_TEMPERATURE_C,
@@ -340,10 +340,18 @@ def part_arc(mesh: HexMesh, positions: Array, codes: Codes, patch: Patch) -> flo
     )
 
 
+#: A patch the outline clips is still measured (metrics.json's ``patches``) when film covers at
+#: least this share of its square: the caliper reads what film there is, and a cylinder whose
+#: every patch loses a sliver to its outline would otherwise list none.
+MEASURED_FILM_SHARE = 0.9
+
+
 def patch_metrics(
     codes: Codes, fold: Fold, clamp: ClampCurve | None = None
 ) -> list[dict[str, Any]]:
-    """Designed vs predicted caliper phi of every curved patch, and its in-plane shrink:
+    """Designed vs predicted caliper phi of every curved patch (one the outline clips where
+    film covers MEASURED_FILM_SHARE of its square, marked ``clipped`` with its ``film_share``),
+    and its in-plane shrink:
     ``shrink_predicted`` in the fold, ``shrink_design`` what the layout assumed (the clamp
     table's lone coupon for the patch's clamp, the bare film's without one; only with a
     ``[clamp]`` table and no ``film.shrink_ratio`` override). A reading that fails is None.
@@ -351,8 +359,12 @@ def patch_metrics(
     ``phi_arc``, the arc the patch bends (sim/caliper.py ``read_arc``).
     A bending pattern's own shrink and the neighbours' pull are what separate the two
     (docs/patterns.md, "What limits the domes")."""
+    L = codes.patch_size_mm
+    share = {k: area / (L * L) for k, area in film_areas(codes).items()}
     listed = [
-        p for p in sorted(codes.patches, key=lambda q: q.key) if p.type != "flat" and not p.clipped
+        p
+        for p in sorted(codes.patches, key=lambda q: q.key)
+        if p.type != "flat" and (not p.clipped or share[p.key] >= MEASURED_FILM_SHARE)
     ]
     shrinks = patch_shrinks(fold, listed, codes.patch_size_mm)
     out = []
@@ -368,6 +380,7 @@ def patch_metrics(
         row: dict[str, Any] = {
             "row": p.row,
             "col": p.col,
+            **({"clipped": True, "film_share": round(share[p.key], 4)} if p.clipped else {}),
             "type": p.type,
             "phi_design": round(p.phi, 4),
             "phi_predicted": rounded_reading(reading.phi, 4),

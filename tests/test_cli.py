@@ -328,6 +328,7 @@ def test_element_edge_is_checked_before_any_stage(cli, tmp_path: Path) -> None: 
     for bad in ("0", "nan", "-1"):
         run = cli("build", COUPONS, "-o", out, "--element-mm", bad, sim=True)
         assert_one_line_error(run, f"--element-mm {bad}", "must be a finite number > 0")
+        assert "CAD:" not in run.stderr  # refused before the first stage, not at the mesh
         assert not out.exists() and not list(tmp_path.glob(".out.tmp-*"))
     # simulate OUT refuses it before reading the folder (0 used to fall back to 0.5 mm)
     assert_one_line_error(cli("simulate", tmp_path, "--element-mm", "0"), "--element-mm 0")
@@ -350,7 +351,7 @@ def test_outputs_get_the_umask_modes(cli, tmp_path: Path) -> None:  # type: igno
     import os
     import stat
 
-    old = os.umask(0o022)  # the subprocess inherits it
+    old = os.umask(0o027)  # the subprocess inherits it (not the usual 022: a test that can fail)
     try:
         out = tmp_path / "out"
         assert cli("build", COUPONS, "-o", out, "--skip", "sim,masks").returncode == 0
@@ -359,9 +360,9 @@ def test_outputs_get_the_umask_modes(cli, tmp_path: Path) -> None:  # type: igno
     finally:
         os.umask(old)
     # tempfile makes its folders 0700 and files 0600; the renamed outputs must not stay so
-    assert stat.S_IMODE(out.stat().st_mode) == 0o755
-    assert stat.S_IMODE((out / "codes.json").stat().st_mode) == 0o644
-    assert stat.S_IMODE(codes.stat().st_mode) == 0o644
+    assert stat.S_IMODE(out.stat().st_mode) == 0o750
+    assert stat.S_IMODE((out / "codes.json").stat().st_mode) == 0o640
+    assert stat.S_IMODE(codes.stat().st_mode) == 0o640
 
 
 def test_sigterm_cleans_up_like_ctrl_c(tmp_path: Path) -> None:

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import base64
 import json
+from collections import Counter
 from collections.abc import Iterable
 from html import escape
 from io import BytesIO
@@ -22,6 +23,7 @@ from typing import Any, Final
 
 from PIL import Image
 
+from shrinkfold.checks import Check, replace_checks
 from shrinkfold.errors import atomic_write_text
 
 #: Largest edge of a mask thumbnail, px.
@@ -142,15 +144,16 @@ def _status(ok: bool, severity: str = "error") -> str:
 def _checks_summary(check: dict[str, Any]) -> str:
     """The Summary's checks cell: ok or failed, and the warnings by name (they say why a fold
     falls short, so they belong where the reader looks first), linked to the Checks table."""
-    warnings = [
+    warnings = Counter(
         str(c.get("name", ""))
         for c in check.get("checks", [])
         if not c.get("ok") and c.get("severity", "error") != "error"
-    ]
+    )
     cell = _status(bool(check.get("ok")))
     if warnings:
-        count = f"{len(warnings)} warning{'s' if len(warnings) > 1 else ''}"
-        names = ", ".join(escape(n) for n in warnings)
+        total = sum(warnings.values())
+        count = f"{total} warning{'s' if total > 1 else ''}"
+        names = ", ".join(escape(n) + (f" ({k})" if k > 1 else "") for n, k in warnings.items())
         cell += f', <a href="#checks"><span class="warn">{count}</span></a>: {names}'
     return cell
 
@@ -384,3 +387,20 @@ def write_report(folder: Path, name: str) -> Path:
     path = Path(folder) / "report.html"
     atomic_write_text(path, report_html(folder, name))
     return path
+
+
+def refresh_record(folder: Path, checks: list[Check]) -> None:
+    """After a stage run again on build folder ``folder`` (``masks OUT``, ``simulate OUT``):
+    its ``checks`` into check.json in place of the old ones of the same names, and report.html
+    drawn again from the folder's files (where the build wrote one)."""
+    replace_checks(Path(folder) / "check.json", checks)
+    if (Path(folder) / "report.html").exists():
+        write_report(folder, design_name(Path(folder)))
+
+
+def design_name(folder: Path) -> str:
+    """The name the build of ``folder`` gave its design (its source's stem, provenance.json),
+    else the folder's name."""
+    prov = _read_json(folder / "provenance.json") or {}
+    source = prov.get("source")
+    return Path(source).stem if isinstance(source, str) and source else folder.name

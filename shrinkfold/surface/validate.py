@@ -42,7 +42,7 @@ def _units_hint(extent: float, units: str) -> str:
             continue
         scaled = extent * MM_PER_UNIT[name] / MM_PER_UNIT[units]
         if 5.0 <= scaled <= MAX_EXTENT_MM:
-            spelled = {"m": "metres", "mm": "millimetres"}.get(name, name)
+            spelled = {"m": "metres", "mm": "millimetres", "cm": "centimetres"}.get(name, "inches")
             return f"is the file in {spelled}? pass --units {name}"
     return "is it in the right units? pass --units"
 

@@ -225,7 +225,7 @@ def test_masks_command_refuses_a_too_big_part_and_a_bad_layer_height(
 ) -> None:
     import shutil
 
-    out = tmp_path / "coupons"
+    out = tmp_path / "copied"  # not the design's name: the report must keep the design's
     shutil.copytree(built["coupons"], out)
     before = {p.name: p.stat().st_mtime_ns for p in out.rglob("*")}
     text = (Path(__file__).resolve().parents[2] / "templates/printers/mipsl_1080p.toml").read_text()
@@ -242,9 +242,28 @@ def test_masks_command_refuses_a_too_big_part_and_a_bad_layer_height(
     assert "use a layer height of 0.025 or 0.03333 mm" in res.stderr
     after = {p.name: p.stat().st_mtime_ns for p in out.rglob("*")}
     assert after == before  # nothing half-written
+    from shrinkfold.report.html import write_report
+
+    write_report(out, "coupons")  # the fixture's build skipped the report: it is redrawn below
+    assert "mipsl_1080p" in (out / "report.html").read_text()
     res = cli("masks", out, "--printer", "mipsl_4k")
     assert res.returncode == 0, res.stderr
     assert Image.open(out / "masks" / "bottom" / "00000.png").size == (3840, 2160)
+
+    # the record follows: check.json's printer_field, and the report (where there is one)
+    def field_detail() -> str:
+        checks = json.loads((out / "check.json").read_text())["checks"]
+        return next(c["detail"] for c in checks if c["name"] == "printer_field")
+
+    assert "'mipsl_4k' field 192 x 108 mm" in field_detail()
+    page = (out / "report.html").read_text()
+    assert "mipsl_4k" in page and "mipsl_1080p" not in page
+    assert "<title>shrinkfold report: coupons</title>" in page  # the design's, not the folder's
+    # and masks OUT without --printer keeps the build's printer, not the default one
+    res = cli("masks", out)
+    assert res.returncode == 0, res.stderr
+    assert Image.open(out / "masks" / "bottom" / "00000.png").size == (3840, 2160)
+    assert "'mipsl_4k'" in field_detail()
 
 
 def test_a_side_without_resin_gets_no_job(built: dict[str, Path], tmp_path: Path) -> None:

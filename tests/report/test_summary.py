@@ -38,3 +38,10 @@ def test_no_warning_no_mention(tmp_path: Path) -> None:
         tmp_path, [_check("min_feature", False), _check("reach", False, "warning")], ok=False
     )
     assert '<span class="fail">failed</span>' in failed and "1 warning</span></a>: reach" in failed
+
+
+def test_repeated_warnings_are_counted_once_each(tmp_path: Path) -> None:
+    checks = [_check("saddle", False, "warning") for _ in range(4)]
+    checks.append(_check("<odd & name>", False, "warning"))
+    summary = _summary(tmp_path, checks, ok=True)
+    assert "5 warnings" in summary and "saddle (4), &lt;odd &amp; name&gt;" in summary

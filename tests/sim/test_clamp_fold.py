@@ -65,7 +65,7 @@ def test_clamps_fold_the_bowl_closer(cli, tmp_path: Path) -> None:  # type: igno
         figures[flag] = metrics["hausdorff_mm"]
         # the centre patch (the one the outline does not clip): the shrink the layout assumed
         # (the clamp table at its clamp, the bare film's without) against the fold's
-        (centre,) = metrics["patches"]
+        (centre,) = [r for r in metrics["patches"] if not r.get("clipped")]
         table = load_calibration().clamp
         assert table is not None
         edge = 0.0 if flag else clamped_edge(codes, centre)
@@ -115,3 +115,36 @@ def test_patch_shrink_reads_a_uniform_shrink_and_skips_the_design_of_an_overridd
     overridden = replace(codes, film=FilmSettings(0.3, 0.1, shrink_ratio=0.95))
     (row,) = patch_metrics(overridden, fold, clamp.for_patch_size(10.0))
     assert "shrink_design" not in row and row["shrink_predicted"] == pytest.approx(0.97)
+
+
+def test_clipped_patches_are_measured_where_film_covers_most_of_them() -> None:
+    """A patch the outline clips is listed (marked, with its film share) when film covers at
+    least MEASURED_FILM_SHARE of its square; a mostly empty one is not."""
+    from shrinkfold.sim.mesh import build_mesh
+    from shrinkfold.sim.solver import SolveResult, State
+    from shrinkfold.sim.stage import MEASURED_FILM_SHARE, Fold, patch_metrics
+
+    from shrinkfold.codes import Codes, FilmSettings, Patch, Pattern, Piece
+    from shrinkfold.layout import layout_from_codes
+
+    # three patches in a row; the outline takes 0.5 mm off the first and 6 mm off the third,
+    # across the caliper's chord (axis 90 degrees: the chord runs along x)
+    outline = (Piece(((0.5, 0.0), (30.0 - 6.0, 0.0), (30.0 - 6.0, 10.0), (0.5, 10.0))),)
+    pattern = Pattern("bars", "bottom", 1.0, count=3)
+    patches = tuple(
+        Patch(0, c, (5.0 + 10.0 * c, 5.0), "one_axis", 90.0, 0.2, "up", c != 1, pattern)
+        for c in range(3)
+    )
+    codes = Codes(10.0, patches, film=FilmSettings(0.3, 0.1), outline=outline)
+    mesh = build_mesh(layout_from_codes(codes), 0.5)
+    result = SolveResult(State(mesh.vertices), 0, True, [0.0], [0.0], 0.0)
+    fold = Fold(mesh, mesh.vertices, [mesh.vertices], result, 0)
+    rows = {(r["row"], r["col"]): r for r in patch_metrics(codes, fold)}
+    assert set(rows) == {(0, 0), (0, 1)}
+    assert rows[(0, 0)]["clipped"] is True
+    assert rows[(0, 0)]["film_share"] == pytest.approx(0.95)
+    assert 0.4 < MEASURED_FILM_SHARE <= 0.95  # the third patch (40 % film) is left out
+    assert "clipped" not in rows[(0, 1)] and "film_share" not in rows[(0, 1)]
+    # both flat: the caliper reads the clipped one as the whole one (the thickness over the width)
+    flat = rows[(0, 1)]["phi_predicted"]
+    assert flat is not None and rows[(0, 0)]["phi_predicted"] == pytest.approx(flat, abs=0.01)

@@ -50,10 +50,20 @@ def test_coupon_sheet_fold_against_table_2(cli, tmp_path: Path) -> None:  # type
     check = json.loads((out / "check.json").read_text())
     assert any(c["name"] == "simulation" and c["ok"] for c in check["checks"])
     # simulate the same folder again, coarser: the files are replaced, the figures close
+    # (the record marked stale first, so that a record left alone cannot pass below)
+    report = out / "report.html"
+    report.write_text(report.read_text() + "<!-- stale -->")
+    check_path = out / "check.json"
+    check_path.write_text(check_path.read_text().replace("converged in", "stale: converged in"))
     again = cli("simulate", out, "--element-mm", "0.5", "--quiet")
     assert again.returncode == 0, again.stderr
     rerun = json.loads((out / "metrics.json").read_text())
     assert [r["phi_predicted"] for r in rerun["patches"]] == [r["phi_predicted"] for r in rows]
+    # its record is the new fold's: one simulation check, the report drawn from the new metrics
+    checks = [c for c in json.loads(check_path.read_text())["checks"] if c["name"] == "simulation"]
+    assert [c["detail"] for c in checks] == [f"converged in {rerun['iterations']} iterations"]
+    assert "stale" not in report.read_text()
+    assert f"converged ({rerun['iterations']} iterations)" in report.read_text()
 
 
 def test_simulate_needs_a_build_folder(cli, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from shrinkfold.surface.mesh import TriSurface
+from tests.conftest import ROOT, Run
 from tests.surface.shapes import cap, cylinder, write_stl
 
 
@@ -136,3 +137,18 @@ def test_bad_surface_inputs(cli: Callable[..., object], tmp_path: Path, index: i
     assert message in errors[0], errors[0]
     assert "Traceback" not in run.stderr
     assert not out.exists()
+
+
+def test_a_broken_step_file_gets_one_line_quoting_the_reader(
+    cli: Callable[..., Run], tmp_path: Path
+) -> None:
+    """OCCT prints its parse errors on fd 1, past --quiet: they go into the error line."""
+    text = (ROOT / "designs" / "data" / "cap.step").read_bytes()
+    broken = tmp_path / "broken.step"
+    broken.write_bytes(text[: len(text) // 2])
+    run = cli("codes", broken, "-o", tmp_path / "codes.json", "--quiet")
+    assert run.returncode == 1 and run.stdout == "", run.stdout
+    lines = run.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"shrinkfold: error: {broken}"), run.stderr
+    assert "the STEP reader said:" in lines[0] and "\x1b" not in lines[0]
+    assert not (tmp_path / "codes.json").exists()

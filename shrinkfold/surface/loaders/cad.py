@@ -2,7 +2,13 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import contextlib
+import ctypes
+import os
+import re
+import sys
+import tempfile
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any, Final
 
@@ -47,6 +53,46 @@ def tessellate_shape(shape: Any, source: str, scale: float = 1.0) -> TriSurface:
     return TriSurface(np.concatenate(verts), np.concatenate(tris), source)
 
 
+#: Longest reader message quoted in an error (characters).
+READER_MESSAGE_CHARS: Final = 200
+
+
+@contextlib.contextmanager
+def reader_messages() -> Iterator[list[str]]:
+    """Collect what OCCT's readers print on the process's stdout (C++ writes to fd 1, past
+    Python's sys.stdout and --quiet) into the yielded list, one cleaned line each, so that a
+    broken file gets one error line that quotes the reader rather than junk on the console.
+    Where fd 1 cannot be redirected (closed), the list stays empty and nothing is captured."""
+    said: list[str] = []
+    if sys.stdout is not None:
+        sys.stdout.flush()
+    try:
+        saved = os.dup(1)
+    except OSError:
+        yield said
+        return
+    with tempfile.TemporaryFile() as sink:
+        os.dup2(sink.fileno(), 1)
+        try:
+            yield said
+        finally:
+            _flush_c_stdout()  # what C++ buffered goes to the sink, not to the restored fd 1
+            os.dup2(saved, 1)
+            os.close(saved)
+            sink.seek(0)
+            text = re.sub(r"\x1b\[[0-9;]*m", "", sink.read().decode("utf-8", "replace"))
+            for line in text.splitlines():
+                line = " ".join(line.replace("*", " ").split())
+                if line:
+                    said.append(line[:READER_MESSAGE_CHARS])
+
+
+def _flush_c_stdout() -> None:
+    """fflush(NULL): the C library's stdout buffers (unbuffered Python does not flush them)."""
+    with contextlib.suppress(OSError, AttributeError):
+        ctypes.CDLL(None).fflush(None)
+
+
 def load_cad_file(
     path: Path, kind: str, reader: Callable[[str], Any], scale: float = 1.0
 ) -> TriSurface:
@@ -59,10 +105,20 @@ def load_cad_file(
         raise ShrinkfoldError(f"{path}: no such file")
     if path.stat().st_size == 0:
         raise ShrinkfoldError(f"{path}: empty file")
-    try:
-        shape = reader(str(path))
-    except Exception as exc:  # OCCT reports failures as several exception types
+    failure: Exception | None = None
+    with reader_messages() as said:
+        try:
+            shape = reader(str(path))
+        except Exception as exc:  # OCCT reports failures as several exception types
+            failure = exc
+    quoted = f"; the {kind} reader said: {said[0]}" if said else ""
+    if failure is not None:
         raise ShrinkfoldError(
-            f"{path}: cannot read as {kind}: {type(exc).__name__}: {exc}"
+            f"{path}: cannot read as {kind}: {type(failure).__name__}: {failure}{quoted}"
         ) from None
-    return tessellate_shape(shape, str(path), scale=scale)
+    try:
+        return tessellate_shape(shape, str(path), scale=scale)
+    except ShrinkfoldError as exc:
+        if not said:
+            raise
+        raise ShrinkfoldError(f"{exc}{quoted}") from None
