@@ -6,11 +6,12 @@ from __future__ import annotations
 import io
 import math
 from collections.abc import Sequence
+from functools import cache
 from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
-from PIL import Image, ImageDraw
+from PIL import Image, ImageDraw, ImageFont
 from shrinkfold.sim.mesh import FILM, HexMesh
 
 from shrinkfold.errors import atomic_write_bytes
@@ -129,6 +130,43 @@ def _view(azimuth_deg: float = -55.0, elevation_deg: float = 35.0) -> Array:
     return np.stack([right, up, forward])
 
 
+#: Caption text height on the pictures (px): Pillow's built-in bitmap font is about 8 px.
+CAPTION_PX = 15
+
+
+@cache
+def caption_font() -> ImageFont.ImageFont | ImageFont.FreeTypeFont:
+    """Pillow's bundled scalable font at CAPTION_PX (the bitmap one where FreeType is missing)."""
+    try:
+        return ImageFont.load_default(size=CAPTION_PX)
+    except (TypeError, OSError, ImportError):  # Pillow < 10.1, or built without FreeType
+        return ImageFont.load_default()
+
+
+def distance_rgb(level: Array) -> Array:
+    """(k, 3) RGB of distances as shares of the largest, (k,) in [0, 1]: blue 0 - red 1."""
+    level = np.clip(level, 0.0, 1.0)
+    return np.stack([255 * level, 80 + 60 * (1 - np.abs(2 * level - 1)), 255 * (1 - level)], axis=1)
+
+
+def draw_colour_bar(image: Image.Image, top_mm: float, label: str = "distance to target") -> None:
+    """A horizontal bar of :func:`distance_rgb` from 0 to ``top_mm`` at the image's bottom left,
+    with its ends labelled in mm."""
+    draw = ImageDraw.Draw(image)
+    font = caption_font()
+    x0, width, height = 12, 200, 10
+    y0 = image.size[1] - height - CAPTION_PX - 10
+    colours = distance_rgb(np.linspace(0.0, 1.0, width)).astype(np.uint8)
+    for k, rgb in enumerate(colours):
+        draw.line([(x0 + k, y0), (x0 + k, y0 + height)], fill=tuple(int(c) for c in rgb))
+    draw.rectangle([x0, y0, x0 + width, y0 + height], outline=(60, 60, 70))
+    below = y0 + height + 3
+    draw.text((x0, below), "0 mm", fill=(20, 20, 30), font=font)
+    end = f"{top_mm:.2f} mm"
+    draw.text((x0 + width, below), end, fill=(20, 20, 30), font=font, anchor="ra")
+    draw.text((x0, y0 - CAPTION_PX - 3), label, fill=(20, 20, 30), font=font)
+
+
 def render(
     positions: Array,
     triangles: IntArray,
@@ -159,7 +197,7 @@ def render(
         i, j, m = triangles[k]
         draw.polygon([(sx[i], sy[i]), (sx[j], sy[j]), (sx[m], sy[m])], fill=tuple(rgb[k]))
     if title:
-        draw.text((8, 6), title, fill=(20, 20, 30))
+        draw.text((8, 6), title, fill=(20, 20, 30), font=caption_font())
     return img
 
 

@@ -488,19 +488,17 @@ def hausdorff_json(dist: Distance) -> dict[str, float]:
 
 def error_map_png(dist: Distance, tris: NDArray[np.int64], title: str) -> bytes:
     """The aligned fold coloured by distance to the target (blue 0 - red max), as PNG bytes."""
-    from shrinkfold.sim.output import png_bytes
+    from shrinkfold.sim.output import distance_rgb, draw_colour_bar, png_bytes
 
-    level = np.clip(dist.vertex_distance / max(dist.max_mm, 1e-9), 0, 1)
     # blue (0) -> red (max), per vertex, averaged per triangle
-    rgb_v = np.stack(
-        [255 * level, 80 + 60 * (1 - np.abs(2 * level - 1)), 255 * (1 - level)], axis=1
-    )
+    rgb_v = distance_rgb(dist.vertex_distance / max(dist.max_mm, 1e-9))
     image = render(
         dist.aligned,
         tris,
         rgb_v[tris].mean(axis=1),
         title=f"{title}: distance to target, blue 0 - red {dist.max_mm:.2f} mm",
     )
+    draw_colour_bar(image, dist.max_mm)
     return png_bytes(image)
 
 
