@@ -14,8 +14,9 @@ import numpy as np
 from numpy.typing import NDArray
 from shrinkfold.masks.profile import PrinterProfile
 
+from shrinkfold.checks import LARGEST_PROFILE
 from shrinkfold.errors import ShrinkfoldError
-from shrinkfold.layout import Layout
+from shrinkfold.layout import Layout, field_overshoot
 
 PrintSide = Literal["top", "bottom"]
 SIDES: tuple[PrintSide, ...] = ("top", "bottom")
@@ -67,12 +68,12 @@ def side_frame(layout: Layout, profile: PrinterProfile, side: PrintSide) -> Fram
     x0, y0, x1, y1 = layout.bounds()
     w, h = x1 - x0, y1 - y0
     fw, fh = profile.field_mm
-    over_x, over_y = w - fw, h - fh
-    if over_x > 1e-9 or over_y > 1e-9:
+    overshoot = field_overshoot((w, h), profile.field_mm)
+    if overshoot is not None:
+        hint = "" if profile.name == LARGEST_PROFILE else f" (try --printer {LARGEST_PROFILE})"
         raise ShrinkfoldError(
             f"printer {profile.name}: the part is {w:.2f} x {h:.2f} mm, the field {fw:g} x "
-            f"{fh:g} mm: {max(over_x, 0.0):.2f} mm too wide and {max(over_y, 0.0):.2f} mm too "
-            f"tall (try a printer with a larger field, e.g. --printer mipsl_4k)"
+            f"{fh:g} mm: {overshoot}{hint}"
         )
     return Frame(
         center_mm=(0.5 * (x0 + x1), 0.5 * (y0 + y1)),

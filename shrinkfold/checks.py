@@ -19,7 +19,7 @@ import manifold3d as mf
 from shrinkfold.calibration import Calibration, CurveType
 from shrinkfold.codes import Codes, Patch
 from shrinkfold.errors import ShrinkfoldError, atomic_write_text, where_patch
-from shrinkfold.layout import Layout, ResinRegion, cross_section
+from shrinkfold.layout import Layout, ResinRegion, cross_section, field_overshoot
 from shrinkfold.rules import AREA_EPS_MM2, FEATURE_PROBE_MM, MIN_FEATURE_MM
 
 Severity = Literal["error", "warning"]
@@ -239,18 +239,21 @@ def check_no_pattern_warnings(codes: Codes, calibration: Calibration) -> list[Ch
     return out
 
 
+LARGEST_PROFILE = "mipsl_4k"  # the shipped profile with the largest field (192 x 108 mm)
+
+
 def check_printer_field(layout: Layout, field_mm: tuple[float, float], name: str) -> Check:
     """The part fits the projector field of the selected profile."""
     x0, y0, x1, y1 = layout.bounds()
     w, h = x1 - x0, y1 - y0
-    over_x, over_y = w - field_mm[0], h - field_mm[1]
-    if over_x > 1e-9 or over_y > 1e-9:
+    overshoot = field_overshoot((w, h), field_mm)
+    if overshoot is not None:
+        hint = "" if name == LARGEST_PROFILE else f" (try --printer {LARGEST_PROFILE})"
         return Check(
             "printer_field",
             False,
             f"the part is {w:.1f} x {h:.1f} mm, the '{name}' field {field_mm[0]:g} x "
-            f"{field_mm[1]:g} mm: {max(over_x, 0):.1f} mm too wide, {max(over_y, 0):.1f} mm too "
-            f"tall (try --printer mipsl_4k)",
+            f"{field_mm[1]:g} mm: {overshoot}{hint}",
         )
     return Check(
         "printer_field",

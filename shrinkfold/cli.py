@@ -12,9 +12,12 @@ import signal
 import sys
 import threading
 import time
+import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, NoReturn
+from typing import TYPE_CHECKING, NoReturn, TextIO
+
+from shrinkfold.errors import ShrinkfoldWarning
 
 if TYPE_CHECKING:
     from shrinkfold.checks import Check
@@ -385,6 +388,24 @@ def _terminate(signum: int, frame: object) -> None:
     raise Terminated
 
 
+_python_showwarning = warnings.showwarning
+
+
+def _show_warning(
+    message: Warning | str,
+    category: type[Warning],
+    filename: str,
+    lineno: int,
+    file: TextIO | None = None,
+    line: str | None = None,
+) -> None:
+    """Print shrinkfold's own warnings as one line, like its errors; others as Python does."""
+    if issubclass(category, ShrinkfoldWarning):
+        print(f"shrinkfold: warning: {message}", file=sys.stderr)
+    else:
+        _python_showwarning(message, category, filename, lineno, file, line)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the console script and of ``python -m shrinkfold``."""
     parser = make_parser()
@@ -395,7 +416,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     on_main = threading.current_thread() is threading.main_thread()
     previous = signal.signal(signal.SIGTERM, _terminate) if on_main else None
     try:
-        return int(args.run(args))
+        with warnings.catch_warnings():  # restores showwarning for callers of main()
+            warnings.simplefilter("always", ShrinkfoldWarning)
+            warnings.showwarning = _show_warning
+            return int(args.run(args))
     except Terminated:
         print("shrinkfold: error: terminated (SIGTERM)", file=sys.stderr)
         return 128 + signal.SIGTERM

@@ -13,12 +13,13 @@ from __future__ import annotations
 
 import json
 import math
+import warnings
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Final, Literal, cast, get_args
 
-from shrinkfold.errors import ShrinkfoldError, atomic_write_text, where_patch
+from shrinkfold.errors import ShrinkfoldError, ShrinkfoldWarning, atomic_write_text, where_patch
 from shrinkfold.rules import FLAT_PHI, GRID_TOL_MM, MIN_FEATURE_MM, PATTERN_CLEARANCE_MM
 
 CODES_VERSION: Final = 1
@@ -446,11 +447,54 @@ def grid_center(origin: Point, patch_size_mm: float, row: int, col: int) -> Poin
 # Reading
 
 
+PATCH_FIELDS: Final = (
+    "row",
+    "col",
+    "center_mm",
+    "type",
+    "axis_deg",
+    "phi",
+    "orientation",
+    "clipped",
+    "pattern",
+    "label",
+)
+PATTERN_FIELDS: Final = (
+    "kind",
+    "side",
+    "bar_width_mm",
+    "count",
+    "length_mm",
+    "arm_length_mm",
+    "params",
+)
+
+
 class _Reader:
     """Validates one decoded JSON document; every failure names ``source``, the patch and field."""
 
     def __init__(self, source: str) -> None:
         self.source = source
+        self.unknown: list[str] = []  # fields read past: "where 'name'", in the file's order
+
+    def known(self, obj: Mapping[str, Any], where: str | None, fields: Iterable[str]) -> None:
+        """Note the keys of ``obj`` this reader does not know (the schema lets readers ignore
+        them; a misspelt optional field would otherwise fall back to its default unseen)."""
+        allowed = set(fields)
+        for key in obj:
+            if key not in allowed:
+                self.unknown.append(f"{where} '{key}'" if where else f"'{key}'")
+
+    def warn_unknown(self) -> None:
+        if not self.unknown:
+            return
+        shown = ", ".join(self.unknown[:5])
+        more = f" and {len(self.unknown) - 5} more" if len(self.unknown) > 5 else ""
+        warnings.warn(
+            f"{self.source}: unknown fields ignored: {shown}{more} (misspelt?)",
+            ShrinkfoldWarning,
+            stacklevel=3,
+        )
 
     def fail(self, where: str | None, message: str) -> ShrinkfoldError:
         parts = [self.source] + ([where] if where else []) + [message]
@@ -537,6 +581,11 @@ class _Reader:
                 f"codes version {json.dumps(doc['version'])} is not supported "
                 f"(this shrinkfold reads version {CODES_VERSION})",
             )
+        self.known(
+            doc,
+            None,
+            ("version", "units", "patch_size_mm", "film", "calibration", "outline", "patches"),
+        )
         units = doc.get("units", "mm")
         if units != "mm":
             raise self.fail(None, f"units {json.dumps(units)}: codes files are in mm")
@@ -561,6 +610,7 @@ class _Reader:
 
     def film(self, raw: Any) -> FilmSettings:
         obj = self.mapping(raw, "field 'film'", "film")
+        self.known(obj, "film", ("thickness_mm", "resin_thickness_mm", "shrink_ratio"))
         ratio = None
         if obj.get("shrink_ratio") is not None:
             ratio = self.number(obj, "shrink_ratio", "film", positive=True)
@@ -578,6 +628,7 @@ class _Reader:
         if isinstance(raw, str):
             return CalibrationRef(name=raw)
         obj = self.mapping(raw, "field 'calibration'", "calibration")
+        self.known(obj, "calibration", ("name", "sha256"))
         name = obj.get("name")
         sha = obj.get("sha256")
         if not isinstance(name, str) or not name:
@@ -593,6 +644,7 @@ class _Reader:
         for i, item in enumerate(raw):
             where = f"outline piece {i}"
             obj = self.mapping(item, "a piece", where)
+            self.known(obj, where, ("outer", "holes"))
             holes_raw = obj.get("holes", [])
             if not isinstance(holes_raw, list):
                 raise self.fail(where, "field 'holes' must be a list of rings")
@@ -609,6 +661,7 @@ class _Reader:
         row = self.integer(obj, "row", f"patch {index}", 0)
         col = self.integer(obj, "col", f"patch {index}", 0)
         where = where_patch(row, col)
+        self.known(obj, where, PATCH_FIELDS)
         center = obj.get("center_mm")
         if not (
             isinstance(center, list)
@@ -662,6 +715,7 @@ class _Reader:
         obj = self.mapping(raw, "field 'pattern'", where)
         w = f"{where} pattern" if where else "pattern"
         kind = cast(PatternKind, self.choice(obj, "kind", w, PATTERN_KINDS))
+        self.known(obj, w, PATTERN_FIELDS)
         params = obj.get("params", {})
         if not isinstance(params, dict):
             raise self.fail(w, "field 'params' must be an object")
@@ -768,7 +822,10 @@ def validate_patch(patch: Patch) -> None:
 
 def parse_codes(doc: Any, source: str = "codes") -> Codes:
     """Validate a decoded ``codes.json`` document into :class:`Codes`."""
-    return _Reader(source).codes(doc)
+    reader = _Reader(source)
+    codes = reader.codes(doc)
+    reader.warn_unknown()
+    return codes
 
 
 def parse_pattern(obj: Any, source: str = "pattern", patch_size_mm: float | None = None) -> Pattern:
@@ -782,6 +839,7 @@ def parse_pattern(obj: Any, source: str = "pattern", patch_size_mm: float | None
     """
     reader = _Reader(source)
     pattern = reader.pattern(obj, None)
+    reader.warn_unknown()
     try:
         validate_pattern(pattern, patch_size_mm)
     except ValueError as exc:

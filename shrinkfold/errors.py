@@ -15,6 +15,10 @@ from collections.abc import Iterator
 from pathlib import Path
 
 
+class ShrinkfoldWarning(UserWarning):
+    """Something in the input was ignored or assumed; the CLI prints it as one warning line."""
+
+
 class ShrinkfoldError(Exception):
     """A user error: bad input, a failed check, an impossible request. One line, no traceback."""
 

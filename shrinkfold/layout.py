@@ -129,6 +129,14 @@ class Layout:
         )
 
 
+def field_overshoot(size_mm: tuple[float, float], field_mm: tuple[float, float]) -> str | None:
+    """How far a part of ``size_mm`` (w, h) overshoots a projector field, in words: "4.50 mm
+    too wide", "3.00 mm too tall" or both; None where it fits."""
+    over = (size_mm[0] - field_mm[0], size_mm[1] - field_mm[1])
+    words = [f"{o:.2f} mm too {w}" for o, w in zip(over, ("wide", "tall"), strict=True) if o > 1e-9]
+    return " and ".join(words) or None
+
+
 # ----------------------------------------------------------------------------------------------
 # Polygon helpers on CrossSection
 

@@ -323,6 +323,19 @@ def test_codes_command_writes_resolved_codes(cli, tmp_path: Path) -> None:  # ty
     assert len(doc["patches"]) == 12 and all("pattern" in p for p in doc["patches"])
 
 
+def test_a_misspelt_codes_field_is_one_warning_line(cli, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    doc = codes_doc()
+    doc["patches"][0]["axis_degs"] = doc["patches"][0].pop("axis_deg")
+    src = write_json(tmp_path / "typo.json", doc)
+    run = cli("build", src, "-o", tmp_path / "out", "--skip", "sim,masks", "--quiet")
+    assert run.returncode == 0, run.stderr
+    warned = [ln for ln in run.stderr.splitlines() if ln.startswith("shrinkfold: warning:")]
+    assert warned == [
+        f"shrinkfold: warning: {src}: unknown fields ignored: patch (0, 0) 'axis_degs' (misspelt?)"
+    ], run.stderr
+    assert "Warning" not in run.stderr  # shrinkfold's line, not Python's warnings format
+
+
 def test_element_edge_is_checked_before_any_stage(cli, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
     out = tmp_path / "out"
     for bad in ("0", "nan", "-1"):

@@ -49,11 +49,18 @@ class LogState:
     finished: frozenset[int]
     started: frozenset[int]
     done: bool
+    exposed: frozenset[int] = frozenset()  # layers whose projector was switched on
 
     @property
     def interrupted(self) -> frozenset[int]:
         """Layers started (perhaps exposed in part) but not finished."""
         return self.started - self.finished
+
+    def reexpose_reason(self, layer: int) -> str:
+        """Why an interrupted ``layer`` is exposed (again) in full, for the log."""
+        if layer in self.exposed:
+            return "its exposure was interrupted; it is exposed again in full"
+        return "it was started but its exposure never began; it is exposed in full"
 
 
 def read_log(path: Path) -> LogState:
@@ -70,6 +77,7 @@ def read_log(path: Path) -> LogState:
     sha, layers = None, 0
     finished: set[int] = set()
     started: set[int] = set()
+    exposed: set[int] = set()
     done = False
     for i, line in enumerate(text.splitlines(), 1):
         if not line.strip():
@@ -85,10 +93,12 @@ def read_log(path: Path) -> LogState:
             sha, layers = str(entry["sha256"]), int(entry["layers"])
         elif kind == "layer_start":
             started.add(int(entry["layer"]))
+        elif kind == "exposure_on":
+            exposed.add(int(entry["layer"]))
         elif kind == "exposure_end":
             finished.add(int(entry["layer"]))
         elif kind == "done":
             done = True
     if sha is None:
         raise ShrinkfoldError(f"--resume {path}: not a shrinkfold job log (no 'job' entry)")
-    return LogState(sha, layers, frozenset(finished), frozenset(started), done)
+    return LogState(sha, layers, frozenset(finished), frozenset(started), done, frozenset(exposed))

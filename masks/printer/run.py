@@ -107,7 +107,7 @@ def print_job(options: PrintOptions) -> None:
     program = _program(job)
     layers = range(job.layers)
     todo = list(layers)
-    reexpose: list[int] = []
+    reexpose: list[tuple[int, str]] = []  # (layer, why)
     if options.resume is not None:
         state = read_log(options.resume)
         if state.sha256 != job.sha256:
@@ -116,7 +116,7 @@ def print_job(options: PrintOptions) -> None:
                 f"{state.sha256[:12]}..., {options.job} is {job.sha256[:12]}...)"
             )
         todo = [i for i in layers if i not in state.finished]
-        reexpose = sorted(state.interrupted)
+        reexpose = [(i, state.reexpose_reason(i)) for i in sorted(state.interrupted)]
         if not todo:
             if not options.quiet:
                 print(f"{options.job}: every layer is finished already", file=sys.stderr)
@@ -136,12 +136,8 @@ def print_job(options: PrintOptions) -> None:
         )
         if options.resume is not None:
             log.event("resume", from_layer=todo[0], layers_left=len(todo))
-            for i in reexpose:
-                log.event(
-                    "reexpose",
-                    layer=i,
-                    reason="its exposure was interrupted; it is exposed again in full",
-                )
+            for i, why in reexpose:
+                log.event("reexpose", layer=i, reason=why)
         link.connect()
         for line in program["start"]:
             link.send(line)

@@ -115,7 +115,8 @@ def test_printer_field_overshoot_in_mm() -> None:
     row = [Patch(0, c, (10 * c + 5, 5), "flat") for c in range(11)]
     bad = failed(run(*row))
     detail = bad["printer_field"][0].detail
-    assert "110.0 x 10.0 mm" in detail and "14.0 mm too wide" in detail
+    assert "110.0 x 10.0 mm" in detail and "14.00 mm too wide (try" in detail
+    assert "too tall" not in detail
 
 
 def test_first_failure_is_one_line_naming_check_and_patch() -> None:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import warnings
 from pathlib import Path
 
 import jsonschema
@@ -22,7 +23,7 @@ from shrinkfold.codes import (
     parse_pattern,
     read_codes,
 )
-from shrinkfold.errors import ShrinkfoldError
+from shrinkfold.errors import ShrinkfoldError, ShrinkfoldWarning
 from shrinkfold.paths import PACKAGE_DIR
 from tests.conftest import codes_doc, write_json
 from tests.core.families import bar_patterns, dual_patterns
@@ -155,7 +156,9 @@ def test_codes_round_trip(codes: Codes) -> None:
     text = dumps_codes(codes)
     doc = json.loads(text)
     jsonschema.validate(doc, SCHEMA)
-    again = parse_codes(doc, "rt.json")
+    with warnings.catch_warnings():  # every field shrinkfold writes is one it knows
+        warnings.simplefilter("error", ShrinkfoldWarning)
+        again = parse_codes(doc, "rt.json")
     assert codes_to_json(again) == doc
     for a, b in zip(sorted(codes.patches, key=lambda p: p.key), again.patches, strict=True):
         assert a.key == b.key and a.type == b.type and a.orientation == b.orientation
@@ -170,6 +173,23 @@ def test_codes_round_trip(codes: Codes) -> None:
             assert set(a.pattern.params) == set(b.pattern.params)
             for key, value in a.pattern.params.items():
                 assert math.isclose(value, b.pattern.params[key], abs_tol=1e-6)
+
+
+def test_unknown_fields_are_read_past_with_one_warning_naming_each() -> None:
+    """The schema lets readers ignore fields they do not know, but a misspelt optional field
+    (``axis_degs``) would silently fall back to its default: each one is named."""
+    doc = codes_doc()
+    doc["patches"][0]["axis_degs"] = doc["patches"][0].pop("axis_deg")
+    doc["film"] = {"thicknes_mm": 0.3}
+    doc["patches"][1]["pattern"] = {"kind": "cross", "side": "top", "bar_width_mm": 0.9, "w": 1}
+    doc["comment"] = "mine"
+    with pytest.warns(ShrinkfoldWarning) as caught:
+        codes = parse_codes(doc, "typo.json")
+    assert len(caught) == 1
+    message = str(caught[0].message)
+    assert message.startswith("typo.json: unknown fields ignored: 'comment', film 'thicknes_mm'")
+    assert "patch (0, 0) 'axis_degs'" in message and "patch (0, 1) pattern 'w'" in message
+    assert codes.patches[0].axis_deg == 0.0  # read past, as the schema says
 
 
 def test_schema_rejects_what_the_reader_rejects() -> None:

@@ -233,7 +233,7 @@ def test_masks_command_refuses_a_too_big_part_and_a_bad_layer_height(
     small.write_text(text.replace("display_pixels_x = 1920", "display_pixels_x = 1000"))
     res = cli("masks", out, "--printer", small)
     assert res.returncode == 1
-    assert "20.00 mm too wide and 0.00 mm too tall" in res.stderr
+    assert "20.00 mm too wide (" in res.stderr and "too tall" not in res.stderr
     odd = tmp_path / "odd.toml"
     odd.write_text(text.replace("layer_height_mm = 0.05", "layer_height_mm = 0.03"))
     res = cli("masks", out, "--printer", odd)

@@ -255,6 +255,7 @@ def test_kill_mid_exposure_then_resume_reexposes_that_layer_in_full(
     entries = [json.loads(x) for x in log.read_text().splitlines()]
     reexposed = [e for e in entries if e["event"] == "reexpose"]
     assert [e["layer"] for e in reexposed] == [1]
+    assert reexposed[0]["reason"].startswith("its exposure was interrupted")
     ends = [e["layer"] for e in entries if e["event"] == "exposure_end"]
     assert ends == [0, 1, 2, 3]
     last = [e for e in exposures(rec) if e["layer"] == 1][-1]
@@ -377,3 +378,21 @@ def test_window_projector_headless(fast_job: Path, tmp_path: Path, boards: list[
     cmd[cmd.index("--projector") + 1] = "window:7"
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=120, env=env)
     assert res.returncode == 1 and "no such display" in res.stderr
+
+
+def test_the_log_tells_a_layer_cut_mid_exposure_from_one_never_exposed(tmp_path: Path) -> None:
+    from shrinkfold.masks.printer.joblog import JobLog, read_log
+
+    path = tmp_path / "job.log.jsonl"
+    log = JobLog(path)
+    log.event("job", job="x.sl1", sha256="ab" * 32, layers=3, port="/dev/null")
+    for layer in (0, 1):
+        log.event("layer_start", layer=layer)
+        log.event("exposure_on", layer=layer, on=1.0)
+    log.event("exposure_end", layer=0, on=1.0, off=2.0)
+    log.event("layer_start", layer=2)
+    log.close()
+    state = read_log(path)
+    assert state.finished == {0} and state.interrupted == {1, 2}
+    assert state.reexpose_reason(1).startswith("its exposure was interrupted")
+    assert state.reexpose_reason(2).startswith("it was started but its exposure never began")

@@ -125,8 +125,11 @@ def test_frame_centres_the_part_and_mirrors_the_bottom(dx: float, dy: float) -> 
 
 def test_too_big_part_names_the_overshoot() -> None:
     layout = _layout(Polygon(rect(0, 0, 100.5, 40)))
-    with pytest.raises(ShrinkfoldError, match=r"4\.50 mm too wide and 0\.00 mm too tall"):
+    with pytest.raises(ShrinkfoldError, match=r"4\.50 mm too wide \(try --printer mipsl_4k\)$"):
         side_frame(layout, load_profile(), "top")
+    both = _layout(Polygon(rect(0, 0, 200, 110)))
+    with pytest.raises(ShrinkfoldError, match=r"8\.00 mm too wide and 2\.00 mm too tall$"):
+        side_frame(both, load_profile("mipsl_4k"), "top")  # the largest field: no hint
 
 
 def test_pixel_area_units() -> None:

@@ -62,6 +62,22 @@ def test_codes_of_a_cylinder_in_cm(cli: Callable[..., object], tmp_path: Path) -
     assert all(p["pattern"]["kind"] == "bars" for p in doc["patches"])
 
 
+def _ascii_stl(path: Path, V: np.ndarray, F: np.ndarray) -> None:
+    import trimesh
+
+    trimesh.Trimesh(V, F, process=False).export(str(path), file_type="stl_ascii")
+
+
+def test_an_ascii_stl_reads_whole(tmp_path: Path) -> None:
+    from shrinkfold.surface.loaders import stl
+
+    c = cap()
+    path = tmp_path / "cap.stl"
+    _ascii_stl(path, c.vertices, c.faces)
+    assert path.read_bytes().startswith(b"solid")
+    assert len(stl.load(path).faces) == len(c.faces)
+
+
 def _bad_cases(tmp: Path) -> list[tuple[Path, list[str], str]]:
     c = cap()
     V, F = c.vertices, c.faces
@@ -115,6 +131,17 @@ def _bad_cases(tmp: Path) -> list[tuple[Path, list[str], str]]:
     trunc = tmp / "trunc.stl"
     trunc.write_bytes(b"\0" * 80 + struct.pack("<I", 100) + b"\0" * 120)
     cases.append((trunc, [], "truncated binary STL"))
+    ascii_stl = tmp / "ascii.stl"
+    _ascii_stl(ascii_stl, V, F)
+    half = tmp / "half_ascii.stl"
+    half.write_bytes(ascii_stl.read_bytes()[: ascii_stl.stat().st_size // 2])
+    cases.append((half, [], "truncated ASCII STL: it ends without an 'endsolid' line"))
+    # a PLY header without the y coordinate (trimesh's reader raised a bare KeyError)
+    no_y = tmp / "no_y.ply"
+    no_y.write_text(
+        "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nend_header\n0\n1\n2\n"
+    )
+    cases.append((no_y, [], "cannot read as PLY: the header has no property 'y'"))
     # patch larger than the part, beyond the calibration
     small = tmp / "small.stl"
     write_stl(small, TriSurface(V * 0.25, F, "small"))
@@ -125,7 +152,7 @@ def _bad_cases(tmp: Path) -> list[tuple[Path, list[str], str]]:
     return cases
 
 
-@pytest.mark.parametrize("index", range(12))
+@pytest.mark.parametrize("index", range(14))
 def test_bad_surface_inputs(cli: Callable[..., object], tmp_path: Path, index: int) -> None:
     src, extra, message = _bad_cases(tmp_path)[index]
     out = tmp_path / "out"
@@ -152,3 +179,19 @@ def test_a_broken_step_file_gets_one_line_quoting_the_reader(
     assert len(lines) == 1 and lines[0].startswith(f"shrinkfold: error: {broken}"), run.stderr
     assert "the STEP reader said:" in lines[0] and "\x1b" not in lines[0]
     assert not (tmp_path / "codes.json").exists()
+
+
+def test_units_on_a_step_file_are_ignored_with_a_warning(
+    cli: Callable[..., Run], tmp_path: Path
+) -> None:
+    """A STEP file carries its units: --units cm cannot scale it, and says so in one line."""
+    step = ROOT / "designs" / "data" / "cap.step"
+    plain = cli("codes", step, "-o", tmp_path / "mm.json", "--quiet")
+    assert plain.returncode == 0 and "warning" not in plain.stderr, plain.stderr
+    run = cli("codes", step, "-o", tmp_path / "cm.json", "--units", "cm", "--quiet")
+    assert run.returncode == 0, run.stderr
+    assert run.stderr.strip().splitlines() == [
+        f"shrinkfold: warning: {step}: --units cm ignored: a STEP file carries its own units, "
+        "which OCCT's reader converts to mm"
+    ]
+    assert (tmp_path / "cm.json").read_text() == (tmp_path / "mm.json").read_text()

@@ -24,6 +24,10 @@ def read_with_trimesh(path: Path, file_type: str, units: str) -> TriSurface:
         raise ShrinkfoldError(f"{path}: empty file")
     try:
         mesh = trimesh.load(str(path), file_type=file_type, process=False, force="mesh")
+    except KeyError as exc:  # trimesh's PLY reader on a header without x, y, z or the faces
+        raise ShrinkfoldError(
+            f"{path}: cannot read as {file_type.upper()}: the header has no property {exc}"
+        ) from None
     except Exception as exc:  # trimesh raises many kinds on malformed input
         raise ShrinkfoldError(
             f"{path}: cannot read as {file_type.upper()}: {type(exc).__name__}: {exc}"

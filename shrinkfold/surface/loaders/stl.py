@@ -1,5 +1,5 @@
-"""STL (binary or ASCII) through trimesh. A binary file shorter than its triangle count says is
-refused as truncated."""
+"""STL (binary or ASCII) through trimesh. A binary file shorter than its triangle count says, or
+an ASCII file without its closing 'endsolid', is refused as truncated."""
 
 from __future__ import annotations
 
@@ -21,7 +21,14 @@ def load(path: Path, units: str = "mm") -> TriSurface:
         size = path.stat().st_size
         with path.open("rb") as fh:
             head = fh.read(84)
-        if size > 0 and not head.lstrip().lower().startswith(b"solid"):
+            fh.seek(max(0, size - 1024))
+            tail = fh.read()
+        if size > 0 and _is_ascii(head, size):
+            if b"endsolid" not in tail.lower():
+                raise ShrinkfoldError(
+                    f"{path}: truncated ASCII STL: it ends without an 'endsolid' line"
+                )
+        elif size > 0:
             if size < 84:
                 raise ShrinkfoldError(f"{path}: truncated binary STL ({size} bytes, header is 84)")
             (count,) = struct.unpack("<I", head[80:84])
@@ -32,3 +39,16 @@ def load(path: Path, units: str = "mm") -> TriSurface:
                     f"the file has {size}"
                 )
     return read_with_trimesh(path, "stl", units)
+
+
+def _is_ascii(head: bytes, size: int) -> bool:
+    """Whether an STL whose first 84 bytes are ``head`` is ASCII. Some binary writers start the
+    header with "solid" too: a file exactly as long as its binary triangle count is binary."""
+    if not head.lstrip().lower().startswith(b"solid"):
+        return False
+    if any(byte >= 127 or (byte < 32 and byte not in b"\t\n\r") for byte in head):
+        return False
+    if len(head) < 84:
+        return True
+    count = int.from_bytes(head[80:84], "little")
+    return size != 84 + 50 * count
