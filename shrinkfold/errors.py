@@ -94,6 +94,23 @@ def atomic_directory(out: Path) -> Iterator[Path]:
         shutil.rmtree(old, ignore_errors=True)
 
 
+@contextlib.contextmanager
+def staged_files(out: Path) -> Iterator[Path]:
+    """Yield a temporary folder inside the folder ``out``. On success every file written into it
+    replaces its namesake in ``out``, one rename each; on failure nothing in ``out`` has
+    changed."""
+    out = Path(out)
+    with _writing(out):
+        tmp = Path(tempfile.mkdtemp(prefix=".stage-tmp-", dir=out))
+    try:
+        yield tmp
+        for path in sorted(tmp.iterdir()):
+            if path.is_file():
+                os.replace(path, out / path.name)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
 def atomic_write_bytes(path: Path, data: bytes) -> None:
     """Write ``data`` to ``path`` through a temporary file and a rename."""
     path = Path(path)

@@ -11,7 +11,7 @@ from shrinkfold.sim.stage import SimSettings, run_simulation_stage
 from shrinkfold.calibration import parse_calibration
 from shrinkfold.checks import simulation_check
 from shrinkfold.codes import read_codes
-from shrinkfold.errors import ShrinkfoldError, check_positive_mm
+from shrinkfold.errors import ShrinkfoldError, check_positive_mm, staged_files
 from shrinkfold.layout import read_layout
 from shrinkfold.report.html import refresh_record
 
@@ -19,7 +19,8 @@ from shrinkfold.report.html import refresh_record
 def simulate_folder(
     out: Path, element_mm: float | None, progress: Callable[[str], None]
 ) -> dict[str, Any]:
-    """Read codes, layout and calibration from ``out``, simulate, write the fold outputs there.
+    """Read codes, layout and calibration from ``out``, simulate, write the fold outputs there
+    (all of them or, on an error, none).
 
     Raises:
         ShrinkfoldError: ``out`` is not a build folder.
@@ -39,7 +40,11 @@ def simulate_folder(
         codes.patch_size_mm
     )
     settings = SimSettings(element_mm=SimSettings.element_mm if element_mm is None else element_mm)
-    metrics = run_simulation_stage(out, codes, layout, calibration, settings, progress, out.name)
+    # staged: a fold that fails half-way (a solver error, ICP, Ctrl-C) leaves the old fold whole
+    with staged_files(out) as stage:
+        metrics = run_simulation_stage(
+            stage, codes, layout, calibration, settings, progress, out.name, out / "target.ply"
+        )
     check = simulation_check(
         bool(metrics["converged"]), metrics["iterations"], settings.max_iterations
     )

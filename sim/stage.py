@@ -431,8 +431,12 @@ def run_simulation_stage(
     settings: SimSettings,
     progress: Progress,
     title: str,
+    target: Path | None = None,
 ) -> dict[str, Any]:
-    """Simulate, write the fold outputs and ``metrics.json`` into ``folder``; return the metrics."""
+    """Simulate, write the fold outputs and ``metrics.json`` into ``folder``; return the metrics.
+
+    ``target`` is the target surface (PLY, mm), by default ``folder/target.ply`` where it exists.
+    """
     import time
 
     started = time.monotonic()
@@ -469,7 +473,7 @@ def run_simulation_stage(
             else calibration.clamp.for_patch_size(codes.patch_size_mm),
         ),
     }
-    target = folder / "target.ply"
+    target = folder / "target.ply" if target is None else target
     if target.is_file():
         progress("metrics: aligning the fold to target.ply (ICP) and measuring the distance")
         metrics.update(target_metrics(folder, fold, target, title))
@@ -504,12 +508,12 @@ def error_map_png(dist: Distance, tris: NDArray[np.int64], title: str) -> bytes:
 
 def target_metrics(folder: Path, fold: Fold, target: Path, title: str) -> dict[str, Any]:
     """Hausdorff figures against the target and ``error_map.png``."""
-    import trimesh
     from shrinkfold.sim.metrics import fold_distance
 
-    loaded: Any = trimesh.load(target, process=False, force="mesh")
-    tV = np.asarray(loaded.vertices, dtype=np.float64)
-    tF = np.asarray(loaded.faces, dtype=np.int64)
+    from shrinkfold.surface.loaders import ply
+
+    surface = ply.load(target)  # a broken target.ply is one line naming it
+    tV, tF = surface.vertices, surface.faces
     used, mid_tris = mid_surface(fold.mesh)
     dist = fold_distance(fold.positions[used], mid_tris, tV, tF)
     atomic_write_bytes(folder / "error_map.png", error_map_png(dist, mid_tris, title))

@@ -64,6 +64,14 @@ def test_coupon_sheet_fold_against_table_2(cli, tmp_path: Path) -> None:  # type
     assert [c["detail"] for c in checks] == [f"converged in {rerun['iterations']} iterations"]
     assert "stale" not in report.read_text()
     assert f"converged ({rerun['iterations']} iterations)" in report.read_text()
+    # a rerun that fails after the fold (here: a target it cannot read) changes nothing
+    before = {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()}
+    (out / "target.ply").write_text("ply\nnot a mesh\n")
+    before["target.ply"] = (out / "target.ply").read_bytes()
+    failed = cli("simulate", out, "--element-mm", "0.5", "--quiet")
+    assert failed.returncode == 1 and "target.ply" in failed.stderr, failed.stderr
+    assert {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()} == before
+    assert not [p for p in out.iterdir() if p.name.startswith(".stage-tmp-")]
 
 
 def test_simulate_needs_a_build_folder(cli, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
