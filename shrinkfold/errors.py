@@ -51,7 +51,12 @@ def _writing(target: Path) -> Iterator[None]:
 
 
 def _umask() -> int:
-    """The process's umask (read by setting it and putting it back)."""
+    """The process's umask: from /proc where Linux shows it (thread-safe: setting it, the
+    fallback, changes it for every thread of a host such as FreeCAD for an instant)."""
+    with contextlib.suppress(OSError, ValueError):
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("Umask:"):
+                return int(line.split()[1], 8)
     mask = os.umask(0o022)
     os.umask(mask)
     return mask
