@@ -139,9 +139,13 @@ def _bad_cases(tmp: Path) -> list[tuple[Path, list[str], str]]:
     # a PLY header without the y coordinate (trimesh's reader raised a bare KeyError)
     no_y = tmp / "no_y.ply"
     no_y.write_text(
-        "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nend_header\n0\n1\n2\n"
+        "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\n"
+        "element face 1\nproperty list uchar int vertex_indices\nend_header\n0\n1\n2\n3 0 1 2\n"
     )
     cases.append((no_y, [], "cannot read as PLY: the header has no property 'y'"))
+    cut = tmp / "cut_header.ply"
+    cut.write_text("ply\nformat ascii 1.0\nelement vertex 3\n")
+    cases.append((cut, [], "PLY header without 'end_header'"))
     # patch larger than the part, beyond the calibration
     small = tmp / "small.stl"
     write_stl(small, TriSurface(V * 0.25, F, "small"))
@@ -152,7 +156,7 @@ def _bad_cases(tmp: Path) -> list[tuple[Path, list[str], str]]:
     return cases
 
 
-@pytest.mark.parametrize("index", range(14))
+@pytest.mark.parametrize("index", range(15))
 def test_bad_surface_inputs(cli: Callable[..., object], tmp_path: Path, index: int) -> None:
     src, extra, message = _bad_cases(tmp_path)[index]
     out = tmp_path / "out"
