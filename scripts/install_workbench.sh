@@ -7,6 +7,11 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 mod="${SHRINKFOLD_FREECAD_MOD:-$HOME/.local/share/FreeCAD/Mod}"
 mkdir -p "$mod"
+was="$(readlink "$mod/shrinkfold" 2>/dev/null || true)"
 rm -f "$mod/shrinkfold"
 ln -s "$PWD" "$mod/shrinkfold"
-echo "install: FreeCAD workbench linked at $mod/shrinkfold" >&2
+if [ -n "$was" ] && [ "$was" != "$PWD" ]; then
+  echo "install: FreeCAD workbench at $mod/shrinkfold now links to $PWD (it linked to $was)" >&2
+else
+  echo "install: FreeCAD workbench linked at $mod/shrinkfold -> $PWD" >&2
+fi

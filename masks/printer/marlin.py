@@ -17,7 +17,8 @@ one line in flight: the next line is sent only after the board's ``ok``. The boa
 
 Silence is met with unnumbered ``M105`` probes (their ``ok T:...`` proves the board alive; the line
 in flight is then sent again under the same number, which the board's line-number check keeps from
-running twice). After ``timeout_s`` of complete silence the link gives up.
+running twice). After ``timeout_s`` of complete silence the link gives up; lines no board sends
+(noise, a wrong baud rate) count as silence.
 """
 
 from __future__ import annotations
@@ -35,6 +36,11 @@ MAX_RESENDS: Final = 25
 _RECOVERABLE = re.compile(r"checksum|line ?number|no checksum|format error|last line", re.I)
 _RESEND = re.compile(r"^(?:resend|rs)\s*:?\s*N?:?\s*(-?\d+)", re.I)
 _PRINTABLE = re.compile(r"[^\x20-\x7e]")
+#: Lines a Marlin board sends; only these prove it alive. Others (noise, a wrong baud rate's
+#: bytes) are skipped and do not hold off the silence timeout.
+_MARLIN_LINE = re.compile(
+    r"^(?:ok|rs\b|resend|echo|wait|busy|error|start|t:|b:|x:|//|marlin|firmware_name|cap:)", re.I
+)
 
 
 def checksum(text: str) -> int:
@@ -183,12 +189,22 @@ class MarlinLink:
         pending: int | None = None  # a resend request waiting for its "ok"
         realigning = False
         resends = 0
+        noise: list[str] = []  # lines since the last one a board sends
         what = f"sending line {n} ({command})"
         while True:
             line = self._readline(0.25)
             now = time.monotonic()
+            if line is not None and not _MARLIN_LINE.match(line):
+                noise.append(line)
+                line = None
             if line is None:
                 if now - last_rx > self.timeout_s:
+                    if noise:
+                        raise ShrinkfoldError(
+                            f"printer on {self.device} sent only unreadable lines for "
+                            f"{self.timeout_s:g} s ({len(noise)}, the last {noise[-1][:40]!r}) "
+                            f"while {what}: is --baud right, is the cable sound?"
+                        )
                     raise ShrinkfoldError(
                         f"printer on {self.device} stopped answering: no reply in "
                         f"{self.timeout_s:g} s (M105 probes unanswered) while {what}"
@@ -198,6 +214,7 @@ class MarlinLink:
                     last_probe = now
                 continue
             last_rx = now
+            noise.clear()
             self._fatal_line(line, what)
             low = line.lower()
             match = _RESEND.match(line)

@@ -10,6 +10,7 @@ first, then the motion stopped (``M410``). Progress (layer i/n, time left) goes 
 from __future__ import annotations
 
 import contextlib
+import math
 import sys
 import time
 from dataclasses import dataclass
@@ -55,6 +56,8 @@ def open_port(device: str, baud: int, timeout_s: float) -> Any:
         raise ShrinkfoldError(f"--port {device}: no such device")
     try:
         port = serial.Serial(device, baud, timeout=0.2, write_timeout=timeout_s, exclusive=True)
+    except ValueError as exc:  # pyserial's check of the settings, e.g. a baud rate
+        raise ShrinkfoldError(f"--port {device}: {' '.join(str(exc).split())}") from None
     except serial.SerialException as exc:
         message = " ".join(str(exc).split())
         if "lock" in message.lower() or "busy" in message.lower():
@@ -95,6 +98,23 @@ def _program(job: Sl1Job) -> dict[str, Any]:
     return gcode
 
 
+def check_link_options(options: PrintOptions) -> None:
+    """Refuse a baud rate or timeout no link can use, before anything is opened.
+
+    Raises:
+        ShrinkfoldError: naming the option and its value.
+    """
+    if options.baud is not None and options.baud <= 0:
+        raise ShrinkfoldError(
+            f"--baud {options.baud}: must be a positive number of bits per second "
+            f"(Marlin boards use 115200 or 250000)"
+        )
+    if not math.isfinite(options.timeout_s) or options.timeout_s <= 0:
+        raise ShrinkfoldError(
+            f"--timeout {options.timeout_s:g}: must be a finite number of seconds > 0"
+        )
+
+
 def print_job(options: PrintOptions) -> None:
     """Print (or resume) a job; see the module docstring.
 
@@ -103,6 +123,7 @@ def print_job(options: PrintOptions) -> None:
             then tells ``--resume`` where to continue.
         KeyboardInterrupt: after blanking and stopping the motion.
     """
+    check_link_options(options)
     job = read_sl1(options.job)
     program = _program(job)
     layers = range(job.layers)

@@ -24,6 +24,7 @@ line LINE first arrives (LINE -1 is the host's ``M110 N-1`` handshake):
 ``halt``           ``Error:Printer halted. kill() called!``, then answer nothing
 ``stall:S``        stop reading for S seconds (default 4)
 ``mute``           answer nothing from then on
+``babble``         answer every line with noise only from then on (a wrong baud rate mid-job)
 ``unplug``         close the port and exit
 =================  ==========================================================================
 
@@ -64,8 +65,11 @@ FAULT_DEFAULTS: Final[dict[str, float | None]] = {
     "halt": None,
     "stall": 4.0,
     "mute": None,
+    "babble": None,
     "unplug": None,
 }
+#: A line of noise, as a wrong baud rate or a bad cable gives.
+NOISE_LINE: Final = b"\x9c#!@garbage%\x7f\xff line noise\r\n"
 #: Marlin's host keep-alive interval while busy, s.
 KEEPALIVE_S: Final = 2.0
 _FAULT = re.compile(r"([a-z_]+)@(-?\d+)(?::([0-9.]+))?")
@@ -118,6 +122,7 @@ class Board:
         self.motion_until = time.monotonic()
         self.storm: dict[int, int] = {}
         self.muted = False
+        self.babbling = False
         self.buffer = b""
 
     # -- output --------------------------------------------------------------------------------
@@ -209,6 +214,9 @@ class Board:
             text = injected
         if self.muted:
             return
+        if self.babbling:
+            self.emit(NOISE_LINE)
+            return
         if n is not None and n in self.storm and self.storm[n] > 0:
             self.storm[n] -= 1
             self.resend("checksum mismatch")
@@ -284,7 +292,7 @@ class Board:
             self.emit("wait")
             return text
         if kind == "garbage":
-            self.emit(b"\x9c#!@garbage%\x7f\xff line noise\r\n")
+            self.emit(NOISE_LINE)
             return text
         if kind == "nul":
             self.emit(b"\x00\x00\x00\x00\x00\x00\n")
@@ -306,6 +314,10 @@ class Board:
             return text
         if kind == "mute":
             self.muted = True
+            return None
+        if kind == "babble":
+            self.babbling = True
+            self.emit(NOISE_LINE)
             return None
         if kind == "unplug":
             raise _Unplug

@@ -194,6 +194,7 @@ FATAL = [
     ("halt@12", "Printer halted"),
     ("unplug@12", "disconnected"),
     ("mute@12", "stopped answering: no reply in 5 s"),
+    ("babble@12", "sent only unreadable lines for 5 s"),
     ("storm@12:1000", "resend storm"),
 ]
 
@@ -378,6 +379,38 @@ def test_window_projector_headless(fast_job: Path, tmp_path: Path, boards: list[
     cmd[cmd.index("--projector") + 1] = "window:7"
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=120, env=env)
     assert res.returncode == 1 and "no such display" in res.stderr
+    # no display and no driver asked for: SDL would pick "offscreen" and expose into nothing
+    cmd[cmd.index("--projector") + 1] = "window:0"
+    bare = {k: v for k, v in os.environ.items() if k not in ("SDL_VIDEODRIVER", "DISPLAY")}
+    bare.pop("WAYLAND_DISPLAY", None)
+    res = subprocess.run(cmd, capture_output=True, text=True, timeout=120, env=bare)
+    assert res.returncode == 1 and "no display (DISPLAY and WAYLAND_DISPLAY" in res.stderr
+    res = subprocess.run(
+        cmd, capture_output=True, text=True, timeout=120, env={**bare, "DISPLAY": ":97"}
+    )
+    assert res.returncode == 1, res.stderr
+    assert "SDL found no display, only its 'offscreen' driver" in res.stderr.splitlines()[-1]
+
+
+@pytest.mark.parametrize(
+    ("option", "value", "message"),
+    [
+        ("--baud", "-5", "--baud -5: must be a positive number"),
+        ("--baud", "0", "--baud 0: must be a positive number"),
+        ("--timeout", "0", "--timeout 0: must be a finite number of seconds > 0"),
+        ("--timeout", "nan", "--timeout nan: must be a finite number of seconds > 0"),
+    ],
+)
+def test_link_options_no_link_can_use_are_refused_first(
+    fast_job: Path, tmp_path: Path, option: str, value: str, message: str
+) -> None:
+    cmd = [sys.executable, "-m", "shrinkfold", "print", str(fast_job), "--port", "/dev/null"]
+    cmd += ["--projector", f"record:{tmp_path / 'rec'}", option, value]
+    res = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    assert res.returncode == 1
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"shrinkfold: error: {message}"), lines
+    assert not (tmp_path / "rec").exists()
 
 
 def test_the_log_tells_a_layer_cut_mid_exposure_from_one_never_exposed(tmp_path: Path) -> None:
