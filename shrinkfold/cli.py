@@ -35,7 +35,10 @@ def _common(default: object = False) -> _Parser:
     common = _Parser(add_help=False)
     common.add_argument("--debug", action="store_true", default=default, help="show tracebacks")
     common.add_argument(
-        "--quiet", action="store_true", default=default, help="no progress on stderr"
+        "--quiet",
+        action="store_true",
+        default=default,
+        help="no progress on stderr (warnings and errors are still printed)",
     )
     return common
 
@@ -207,9 +210,8 @@ def _cmd_build(args: argparse.Namespace) -> int:
         argv=args.argv,
     )
     result = build(args.source, options, _progress(args.quiet))
-    if not args.quiet:
-        for line in warning_lines(result.checks):
-            print(line, file=sys.stderr)
+    for line in warning_lines(result.checks):  # --quiet silences progress, not warnings
+        print(line, file=sys.stderr)
     print(result.out)
     return 0
 
@@ -256,7 +258,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
     metrics = simulate_folder(args.out, args.element_mm, _progress(args.quiet))
     print(args.out / "metrics.json")
-    if not metrics["converged"] and not args.quiet:
+    if not metrics["converged"]:
         print("shrinkfold: warning: the fold did not converge (metrics.json)", file=sys.stderr)
     return 0
 

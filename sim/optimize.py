@@ -1041,10 +1041,18 @@ def write_optimization(folder: Path, result: OptimizeResult, name: str) -> list[
     metrics["optimization"] = result.to_json()
     atomic_write_text(path, json.dumps(metrics, indent=1) + "\n")
     before, after = result.open_loop.distance, result.best.distance
+    # the loop's figures are its own solves'; the build folds the chosen codes once more, and
+    # that fold's figures (metrics.json's hausdorff_mm) differ by the solves' tolerances
+    final = metrics.get("hausdorff_mm")
+    build_fold = (
+        f"; the build's fold of them: max {final['max']:.3f} mm, mean {final['mean']:.3f} mm"
+        if isinstance(final, dict) and "max" in final and "mean" in final
+        else ""
+    )
     detail = (
-        f"max distance {before.max_mm:.3f} -> {after.max_mm:.3f} mm, mean {before.mean_mm:.3f} "
-        f"-> {after.mean_mm:.3f} mm in {len(result.history) - 1} steps, {result.seconds:.0f} s "
-        f"({result.stop_reason})"
+        f"the loop's folds: max distance {before.max_mm:.3f} -> {after.max_mm:.3f} mm, mean "
+        f"{before.mean_mm:.3f} -> {after.mean_mm:.3f} mm in {len(result.history) - 1} steps, "
+        f"{result.seconds:.0f} s ({result.stop_reason}){build_fold}"
     )
     if result.reached:
         return [Check("optimize", True, f"{detail}; tolerance {result.tolerance_mm:.3f} mm")]

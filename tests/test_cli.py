@@ -259,7 +259,7 @@ def test_set_changes_the_design(cli, tmp_path: Path) -> None:  # type: ignore[no
         "--quiet",
     )
     assert run.returncode == 0, run.stderr
-    assert run.stderr == ""
+    assert all(ln.startswith("shrinkfold: warning:") for ln in run.stderr.splitlines())
     codes = json.loads((tmp_path / "one" / "codes.json").read_text())
     assert {p["type"] for p in codes["patches"]} == {"one_axis"}
     assert max(p["col"] for p in codes["patches"]) == 10
@@ -302,7 +302,9 @@ def test_quiet_before_the_command_silences_the_progress(cli, tmp_path: Path) -> 
     assert loud.returncode == 0 and "] layout:" in loud.stderr, loud.stderr
     quiet = cli("--quiet", *build)
     assert quiet.returncode == 0, quiet.stderr
-    assert quiet.stderr.strip() == ""
+    # no progress; the warnings stay (the bare coupon has no pattern), the same as without it
+    warned = [ln for ln in loud.stderr.splitlines() if ln.startswith("shrinkfold: warning:")]
+    assert warned and quiet.stderr.splitlines() == warned, quiet.stderr
 
 
 def test_new_writes_a_design_that_builds(cli, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
