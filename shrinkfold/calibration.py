@@ -12,7 +12,8 @@ Rules (docs/calibration.md explains the choices):
   reading (one-axis 0.062, dual-axis 0.044) a patch gets no pattern (the bare film already curls
   that much); the build warns for one-axis.
 * Above the last measured row is an error naming the patch, its phi, the range and the fix (a
-  smaller patch). Nothing is extrapolated.
+  lower phi or a larger patch; a surface's mapper instead names the largest patch size at which
+  the surface's patches fit). Nothing is extrapolated.
 * Between rows, the width is interpolated linearly (paper Sec. 3.4). A width below the 0.5 mm
   MIP-SL minimum is *reported*, not altered: ``build`` fails its ``min_feature`` check for it.
 * Table 2 was measured on 10 mm units. Another patch size L uses the scaling rule of
@@ -278,8 +279,9 @@ class Calibration:
             raise ShrinkfoldError(
                 f"{patch.where}: phi {patch.phi:.3f} is beyond the {patch.type} calibration range "
                 f"{FLAT_PHI:g}-{curve.phi_max:.3f} (calibration '{self.name}' at "
-                f"{self.patch_size_mm:g} mm patches); use a smaller patch size (--patch-size) so "
-                f"each patch curves less"
+                f"{self.patch_size_mm:g} mm patches); lower the phi, or use a larger patch "
+                f"(--patch-size, up to {PATCH_SCALE_RANGE[1] * self.measured_patch_mm:g} mm): a "
+                f"bend reads as a larger phi on a larger patch"
             )
 
     def printable_phi(self, ptype: CurveType, min_width_mm: float) -> tuple[float, float] | None:

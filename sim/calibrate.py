@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import csv
-import io
+import math
 import tomllib
 from collections.abc import Callable
 from dataclasses import replace
@@ -29,30 +29,58 @@ COLUMNS = ("pattern", "sample", "bar_width_mm", "depth_mm", "width_mm", "curvatu
 
 
 def rows_from_csv(path: Path) -> dict[str, list[dict[str, str]]]:
-    """Measurement rows per pattern type from a CSV with the columns of Table 2.
+    """Measurement rows per pattern type from a CSV with the columns of Table 2 (``COLUMNS``:
+    pattern one_axis / dual_axis, sample, bar_width_mm, depth_mm, width_mm in mm, curvature =
+    depth / width); blank lines and lines starting with ``#`` are skipped.
 
     Raises:
-        ShrinkfoldError: missing columns or unknown pattern, naming the file and line.
+        ShrinkfoldError: missing columns, an unknown pattern, a missing or non-numeric value,
+            naming the file and its line.
     """
     try:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise ShrinkfoldError(f"{path}: cannot read: {exc.strerror}") from None
-    lines = [
-        line for line in text.splitlines() if line.strip() and not line.lstrip().startswith("#")
+    except UnicodeDecodeError:
+        raise ShrinkfoldError(f"{path}: not a UTF-8 text file") from None
+    numbered = [
+        (n, line)
+        for n, line in enumerate(text.splitlines(), start=1)
+        if line.strip() and not line.lstrip().startswith("#")
     ]
-    reader = csv.DictReader(io.StringIO("\n".join(lines)))
-    missing = [c for c in COLUMNS if c not in (reader.fieldnames or [])]
+    if not numbered:
+        raise ShrinkfoldError(f"{path}: no rows (need the columns {', '.join(COLUMNS)})")
+    header = next(csv.reader([numbered[0][1]]))
+    header = [h.strip() for h in header]
+    missing = [c for c in COLUMNS if c not in header]
     if missing:
         raise ShrinkfoldError(
             f"{path}: missing columns {', '.join(missing)} (need {', '.join(COLUMNS)})"
         )
     out: dict[str, list[dict[str, str]]] = {"one_axis": [], "dual_axis": []}
-    for i, row in enumerate(reader, start=2):
+    for n, line in numbered[1:]:
+        cells = [c.strip() for c in next(csv.reader([line]))]
+        if len(cells) < len(header):
+            raise ShrinkfoldError(
+                f"{path}: line {n}: {len(cells)} fields, the header has {len(header)}"
+            )
+        row = dict(zip(header, cells, strict=False))
         if row["pattern"] not in out:
             raise ShrinkfoldError(
-                f"{path}: row {i}: pattern {row['pattern']!r}; allowed: one_axis, dual_axis"
+                f"{path}: line {n}: pattern {row['pattern']!r}; allowed: one_axis, dual_axis"
             )
+        for column in COLUMNS[2:]:
+            try:
+                value = float(row[column])
+            except ValueError:
+                raise ShrinkfoldError(
+                    f"{path}: line {n}: {column} {row[column]!r} is not a number"
+                ) from None
+            if not math.isfinite(value) or value < 0 or (value == 0 and column != "bar_width_mm"):
+                raise ShrinkfoldError(
+                    f"{path}: line {n}: {column} {row[column]} must be a finite number "
+                    f"{'>= 0' if column == 'bar_width_mm' else '> 0'}"
+                )
         out[row["pattern"]].append(row)
     return out
 

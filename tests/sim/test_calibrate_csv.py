@@ -1,0 +1,51 @@
+"""Reading coupon measurements for ``shrinkfold calibrate`` (``sim/calibrate.py``)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from shrinkfold.errors import ShrinkfoldError
+from shrinkfold.sim.calibrate import rows_from_csv
+from tests.conftest import ROOT
+
+HEADER = "pattern,sample,bar_width_mm,depth_mm,width_mm,curvature"
+GOOD = ["one_axis,i,0.0,0.60,9.63,0.062", "one_axis,ii,1.0,2.07,8.68,0.238"]
+
+
+def _csv(tmp_path: Path, *rows: str) -> Path:
+    path = tmp_path / "m.csv"
+    path.write_text("# my coupons, 2026-12\n\n" + "\n".join([HEADER, *rows]) + "\n")
+    return path
+
+
+def test_the_template_is_table_2_and_what_the_shipped_calibration_holds() -> None:
+    import tomllib
+
+    rows = rows_from_csv(ROOT / "templates" / "calibration" / "coupons.csv")
+    shipped = tomllib.loads((ROOT / "shrinkfold/data/calibration/default.toml").read_text())
+    for ptype in ("one_axis", "dual_axis"):
+        widths = [float(r["bar_width_mm"]) for r in rows[ptype]]
+        phis = [float(r["curvature"]) for r in rows[ptype]]
+        assert widths == [row["bar_width_mm"] for row in shipped[ptype]]
+        assert phis == [row["curvature"] for row in shipped[ptype]]
+
+
+@pytest.mark.parametrize(
+    ("bad", "message"),
+    [
+        ("one_axis,iii,1.5,abc,8.5,0.25", "line 6: depth_mm 'abc' is not a number"),
+        ("one_axis,iii,1.5,2.1,8.5", "line 6: 5 fields, the header has 6"),
+        ("one_axis,iii,1.5,2.1,nan,0.25", "line 6: width_mm nan must be a finite number > 0"),
+        ("one_axis,iii,-1,2.1,8.5,0.25", "line 6: bar_width_mm -1 must be a finite number >= 0"),
+        ("triple_axis,iii,1.5,2.1,8.5,0.25", "line 6: pattern 'triple_axis'"),
+    ],
+)
+def test_a_bad_row_names_its_line_in_the_file(tmp_path: Path, bad: str, message: str) -> None:
+    """Line numbers count the file's lines, comments and blank lines included."""
+    path = _csv(tmp_path, *GOOD, bad)
+    with pytest.raises(ShrinkfoldError) as err:
+        rows_from_csv(path)
+    assert str(err.value).startswith(f"{path}: {message}"), str(err.value)
+    assert len(rows_from_csv(_csv(tmp_path, *GOOD))["one_axis"]) == 2
