@@ -7,12 +7,13 @@ from __future__ import annotations
 
 import math
 import tomllib
+import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Final
 
-from shrinkfold.errors import ShrinkfoldError
+from shrinkfold.errors import ShrinkfoldError, ShrinkfoldWarning
 from shrinkfold.paths import templates_dir
 
 DEFAULT_PRINTER: Final = "mipsl_1080p"
@@ -124,6 +125,29 @@ def placeholder_values(profile: PrinterProfile, z_mm: float) -> dict[str, str]:
     }
 
 
+#: The keys a profile may have (CONTRACT: printer profiles).
+PROFILE_KEYS: Final = (
+    "name",
+    "description",
+    "material",
+    "display_pixels_x",
+    "display_pixels_y",
+    "pixel_pitch_um",
+    "orientation",
+    "layer_height_mm",
+    "exposure_s",
+    "first_exposure_s",
+    "fade_layers",
+    "baud",
+    "lift_mm",
+    "peel_s",
+    "settle_s",
+    "start_gcode",
+    "layer_gcode",
+    "end_gcode",
+)
+
+
 def _get(doc: Mapping[str, Any], key: str, kind: type | tuple[type, ...], source: str) -> Any:
     if key not in doc:
         raise ShrinkfoldError(f"{source}: printer profile lacks '{key}'")
@@ -195,6 +219,14 @@ def parse_profile(text: str, source: str) -> PrinterProfile:
                     f"{source}: {key} line {line!r}: one G-code command per line, without "
                     f"'*', ';' or line breaks"
                 )
+    unknown = [key for key in doc if key not in PROFILE_KEYS]
+    if unknown:  # read past, but a misspelt optional key would silently keep its default
+        warnings.warn(
+            f"{source}: unknown keys ignored: {', '.join(unknown)} (misspelt? known: "
+            f"{', '.join(PROFILE_KEYS)})",
+            ShrinkfoldWarning,
+            stacklevel=2,
+        )
     return PrinterProfile(
         name=str(doc.get("name", Path(source).stem)),
         description=str(doc.get("description", "")),

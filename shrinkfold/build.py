@@ -222,10 +222,24 @@ def _run_cadquery_script(source: Path, assignments: Sequence[str]) -> Any:
     return Design(name=source.stem, patch_size_mm=float(patch), target=target)
 
 
-def resolve_calibration(codes: Codes, spec: str | None) -> tuple[Calibration, list[Check]]:
-    """The calibration a build uses, scaled to the codes' patch size, and a pin check."""
-    calibration = load_calibration(spec or codes.calibration.name)
-    scaled = calibration.for_patch_size(codes.patch_size_mm)
+def resolve_calibration(
+    codes: Codes, spec: str | None, source: str = ""
+) -> tuple[Calibration, list[Check]]:
+    """The calibration a build uses, scaled to the codes' patch size, and a pin check.
+
+    Raises:
+        ShrinkfoldError: no such calibration, or a patch size it does not cover; named after
+            ``source`` (the codes' file or design) where the codes chose them, not an option.
+    """
+    where = f"{source}: " if source else ""
+    try:
+        calibration = load_calibration(spec or codes.calibration.name)
+    except ShrinkfoldError as exc:
+        raise ShrinkfoldError(f"{where if spec is None else ''}{exc}") from None
+    try:
+        scaled = calibration.for_patch_size(codes.patch_size_mm)
+    except ShrinkfoldError as exc:
+        raise ShrinkfoldError(f"{where}{exc}") from None
     checks = []
     pinned = codes.calibration.sha256
     if pinned and pinned != calibration.sha256:
@@ -435,7 +449,7 @@ def build(source: Path | str, options: BuildOptions, progress: Progress = _quiet
     progress(f"reading {source}")
     name, codes = load_source(source, options)
     out = Path(options.out) if options.out else Path("build") / name
-    calibration, checks = resolve_calibration(codes, options.calibration)
+    calibration, checks = resolve_calibration(codes, options.calibration, str(source))
     codes = resolve_patterns(codes, calibration, str(source))
     if not options.clamps:
         codes = strip_clamps(codes)

@@ -247,7 +247,7 @@ def _cmd_codes(args: argparse.Namespace) -> int:
         patch_size_mm=args.patch_size, units=args.units, calibration=args.calibration
     )
     _, codes = load_source(args.surface, options)
-    calibration, _ = resolve_calibration(codes, args.calibration)
+    calibration, _ = resolve_calibration(codes, args.calibration, str(args.surface))
     write_codes(resolve_patterns(codes, calibration, str(args.surface)), args.out)
     print(args.out)
     return 0

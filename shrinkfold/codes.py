@@ -815,7 +815,7 @@ def validate_patch(patch: Patch) -> None:
     if pattern.kind != "none" and pattern.side != SIDE_FOR_ORIENTATION[patch.orientation]:
         raise ValueError(
             f"pattern side '{pattern.side}' disagrees with orientation '{patch.orientation}' "
-            f"(an '{patch.orientation}' patch has its resin on the "
+            f"(a patch oriented '{patch.orientation}' has its resin on the "
             f"{SIDE_FOR_ORIENTATION[patch.orientation]})"
         )
 

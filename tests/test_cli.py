@@ -68,6 +68,13 @@ def test_build_codes_file_writes_the_contract_folder(cli, tmp_path: Path) -> Non
 BAD_CODES = {
     "malformed": ('{"version": 1,,}', "line 1 column 15: malformed JSON"),
     "version": (codes_doc(version=3), "codes version 3 is not supported"),
+    "calibration": (codes_doc(calibration="nosuch"), "calibration 'nosuch': no such file"),
+    "patch_size_range": (
+        codes_doc(
+            patch_size_mm=25.0, patches=[{**codes_doc()["patches"][0], "center_mm": [12.5, 12.5]}]
+        ),
+        "patch size 25 mm: calibration 'default' was measured on 10 mm units",
+    ),
     "type": (
         codes_doc(patches=[{**codes_doc()["patches"][0], "type": "saddle"}]),
         "patch (0, 0): field 'type' is \"saddle\"",

@@ -182,7 +182,8 @@ def print_job(options: PrintOptions) -> None:
             link.send(line)
         log.event("done", resends=link.resends)
         if not options.quiet:
-            print(f"{options.job}: {len(todo)} layers printed", file=sys.stderr)
+            count = f"{len(todo)} layer{'' if len(todo) == 1 else 's'}"
+            print(f"{options.job}: {count} printed", file=sys.stderr)
     except KeyboardInterrupt:
         if projector is not None:
             projector.blank(aborted=True)

@@ -437,7 +437,10 @@ def _codes(
             f"{source}: patch size {L:g} mm is larger than the part ({extent[0]:.1f} x "
             f"{extent[1]:.1f} mm on the cut film); choose a smaller --patch-size"
         )
-    scaled = calibration.for_patch_size(L)
+    try:
+        scaled = calibration.for_patch_size(L)
+    except ShrinkfoldError as exc:
+        raise ShrinkfoldError(f"{source}: {exc}") from None
     origin, readings = _read_all(sampler, piece, L, film, scaled)
     bad = _beyond(readings, scaled)
     if bad:

@@ -42,3 +42,21 @@ def test_bad_profiles(tmp_path: Path, edit: tuple[str, str], needle: str) -> Non
 def test_unknown_profile_lists_the_shipped_ones() -> None:
     with pytest.raises(ShrinkfoldError, match="shipped: mipsl_1080p, mipsl_4k"):
         load_profile("nope")
+
+
+def test_a_misspelt_key_is_one_warning_and_the_shipped_ones_have_none(tmp_path: Path) -> None:
+    import warnings
+
+    from shrinkfold.errors import ShrinkfoldWarning
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", ShrinkfoldWarning)
+        for name in ("mipsl_1080p", "mipsl_4k"):
+            load_profile(name)
+    text = (
+        Path(__file__).resolve().parents[2] / "templates" / "printers" / "mipsl_1080p.toml"
+    ).read_text()
+    path = tmp_path / "typo.toml"
+    path.write_text(text.replace("\nexposure_s =", "\nexposure_seconds = 8.0\nexposure_s =", 1))
+    with pytest.warns(ShrinkfoldWarning, match=r"unknown keys ignored: exposure_seconds \("):
+        load_profile(path)

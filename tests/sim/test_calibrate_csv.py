@@ -5,9 +5,9 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from shrinkfold.sim.calibrate import rows_from_csv
 
 from shrinkfold.errors import ShrinkfoldError
-from shrinkfold.sim.calibrate import rows_from_csv
 from tests.conftest import ROOT
 
 HEADER = "pattern,sample,bar_width_mm,depth_mm,width_mm,curvature"
