@@ -12,9 +12,8 @@ from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
-from shrinkfold.masks.profile import PrinterProfile
+from shrinkfold.masks.profile import PrinterProfile, larger_field_hint
 
-from shrinkfold.checks import LARGEST_PROFILE
 from shrinkfold.errors import ShrinkfoldError
 from shrinkfold.layout import Layout, field_overshoot
 
@@ -70,7 +69,7 @@ def side_frame(layout: Layout, profile: PrinterProfile, side: PrintSide) -> Fram
     fw, fh = profile.field_mm
     overshoot = field_overshoot((w, h), profile.field_mm)
     if overshoot is not None:
-        hint = "" if profile.name == LARGEST_PROFILE else f" (try --printer {LARGEST_PROFILE})"
+        hint = larger_field_hint((w, h), profile.name)
         raise ShrinkfoldError(
             f"printer {profile.name}: the part is {w:.2f} x {h:.2f} mm, the field {fw:g} x "
             f"{fh:g} mm: {overshoot}{hint}"

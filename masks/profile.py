@@ -271,3 +271,16 @@ def load_profile(spec: str | Path | None = None) -> PrinterProfile:
             f"(shipped: {', '.join(shipped_profiles())})"
         )
     return parse_profile(path.read_text(encoding="utf-8"), str(path))
+
+
+def larger_field_hint(size_mm: tuple[float, float], current: str) -> str:
+    """ " (try --printer NAME)" for the shipped profile with the smallest field that holds a part
+    of ``size_mm`` (w, h), other than ``current``; "" where none does."""
+    fits = []
+    for name in shipped_profiles():
+        if name == current:
+            continue
+        fw, fh = load_profile(name).field_mm
+        if size_mm[0] <= fw + 1e-9 and size_mm[1] <= fh + 1e-9:
+            fits.append((fw * fh, name))
+    return f" (try --printer {min(fits)[1]})" if fits else ""

@@ -276,12 +276,18 @@ class Calibration:
             return
         curve = self.curves[patch.type]
         if patch.phi > curve.phi_max + 1e-12:
+            largest = PATCH_SCALE_RANGE[1] * self.measured_patch_mm
+            advice = (
+                f"lower the phi, or use larger patches (up to {largest:g} mm: a design script's "
+                f"--patch-size, a codes file's patch_size_mm): a bend reads as a larger phi on a "
+                f"larger patch"
+                if self.patch_size_mm < largest - 1e-9
+                else f"lower the phi: {largest:g} mm is the largest patch it covers"
+            )
             raise ShrinkfoldError(
                 f"{patch.where}: phi {patch.phi:.3f} is beyond the {patch.type} calibration range "
                 f"{FLAT_PHI:g}-{curve.phi_max:.3f} (calibration '{self.name}' at "
-                f"{self.patch_size_mm:g} mm patches); lower the phi, or use a larger patch "
-                f"(--patch-size, up to {PATCH_SCALE_RANGE[1] * self.measured_patch_mm:g} mm): a "
-                f"bend reads as a larger phi on a larger patch"
+                f"{self.patch_size_mm:g} mm patches); {advice}"
             )
 
     def printable_phi(self, ptype: CurveType, min_width_mm: float) -> tuple[float, float] | None:

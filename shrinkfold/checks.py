@@ -20,6 +20,7 @@ from shrinkfold.calibration import Calibration, CurveType
 from shrinkfold.codes import Codes, Patch
 from shrinkfold.errors import ShrinkfoldError, atomic_write_text, where_patch
 from shrinkfold.layout import Layout, ResinRegion, cross_section, field_overshoot
+from shrinkfold.masks.profile import larger_field_hint
 from shrinkfold.rules import AREA_EPS_MM2, FEATURE_PROBE_MM, MIN_FEATURE_MM
 
 Severity = Literal["error", "warning"]
@@ -239,16 +240,13 @@ def check_no_pattern_warnings(codes: Codes, calibration: Calibration) -> list[Ch
     return out
 
 
-LARGEST_PROFILE = "mipsl_4k"  # the shipped profile with the largest field (192 x 108 mm)
-
-
 def check_printer_field(layout: Layout, field_mm: tuple[float, float], name: str) -> Check:
     """The part fits the projector field of the selected profile."""
     x0, y0, x1, y1 = layout.bounds()
     w, h = x1 - x0, y1 - y0
     overshoot = field_overshoot((w, h), field_mm)
     if overshoot is not None:
-        hint = "" if name == LARGEST_PROFILE else f" (try --printer {LARGEST_PROFILE})"
+        hint = larger_field_hint((w, h), name)
         return Check(
             "printer_field",
             False,

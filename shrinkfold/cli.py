@@ -419,7 +419,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     previous = signal.signal(signal.SIGTERM, _terminate) if on_main else None
     try:
         with warnings.catch_warnings():  # restores showwarning for callers of main()
-            warnings.simplefilter("always", ShrinkfoldWarning)
+            warnings.simplefilter("default", ShrinkfoldWarning)  # each message once a run
             warnings.showwarning = _show_warning
             return int(args.run(args))
     except Terminated:

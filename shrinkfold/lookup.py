@@ -26,6 +26,7 @@ from __future__ import annotations
 import copy
 import itertools
 import math
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 from typing import Any, Final
@@ -33,8 +34,8 @@ from typing import Any, Final
 import numpy as np
 
 from shrinkfold.arcs import rescale_phi
-from shrinkfold.codes import NO_PATTERN, Pattern, parse_pattern
-from shrinkfold.errors import ShrinkfoldError
+from shrinkfold.codes import NO_PATTERN, PATTERN_FIELDS, Pattern, parse_pattern
+from shrinkfold.errors import ShrinkfoldError, ShrinkfoldWarning
 from shrinkfold.rules import MIN_FEATURE_MM
 
 #: Pattern JSON fields that are lengths (scaled with the patch size), dotted for ``params``.
@@ -166,7 +167,9 @@ class Family:
         return obj
 
     def pattern(self, value: float, side: str) -> Pattern:
-        return parse_pattern(self.pattern_json(value, side), f"lookup family '{self.label}'")
+        with warnings.catch_warnings():  # unknown template fields: warned once, by parse_family
+            warnings.simplefilter("ignore", ShrinkfoldWarning)
+            return parse_pattern(self.pattern_json(value, side), f"lookup family '{self.label}'")
 
     def scaled(self, scale: float, thickness_mm: float, patch_size_mm: float) -> Family | None:
         """This family on patches ``scale`` times the size: same bend radius per sample (the
@@ -340,6 +343,13 @@ def parse_family(raw: Any, ptype: str, index: int, source: str) -> Family:
         if template.get("kind") not in KINDS_FOR_TYPE[ptype]:
             allowed = ", ".join(KINDS_FOR_TYPE[ptype])
             raise ValueError(f"pattern kind {template.get('kind')!r}: allowed {allowed}")
+        unknown = [key for key in template if key not in PATTERN_FIELDS]
+        if unknown:
+            warnings.warn(
+                f"{where}: unknown pattern fields ignored: {', '.join(unknown)} (misspelt?)",
+                ShrinkfoldWarning,
+                stacklevel=2,
+            )
         vary = raw.get("vary")
         if vary not in LENGTH_FIELDS:
             raise ValueError(f"'vary' {vary!r}: allowed {', '.join(LENGTH_FIELDS)}")

@@ -266,7 +266,10 @@ def test_set_changes_the_design(cli, tmp_path: Path) -> None:  # type: ignore[no
         "--quiet",
     )
     assert run.returncode == 0, run.stderr
-    assert all(ln.startswith("shrinkfold: warning:") for ln in run.stderr.splitlines())
+    # quiet: no progress, only the bare coupon's warning
+    assert [ln.split(":")[2].strip() for ln in run.stderr.splitlines()] == [
+        "no_pattern at patch (0, 0)"
+    ]
     codes = json.loads((tmp_path / "one" / "codes.json").read_text())
     assert {p["type"] for p in codes["patches"]} == {"one_axis"}
     assert max(p["col"] for p in codes["patches"]) == 10

@@ -18,6 +18,8 @@ workbench starts this script in a subprocess and exchanges JSON and BREP files w
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import sys
 from pathlib import Path
@@ -115,12 +117,15 @@ def build_with_overrides(design: Path, out: Path, overrides: Path, options: list
     base = out.parent / "base"
     # the mapping options: the clamps are chosen when the design is mapped
     first = [g for g in groups if g[0] in (*SCRIPT_ONLY, "--calibration", "--no-clamps")]
-    code = shrinkfold_main(
-        ["build", str(design), "-o", str(base), "--quiet", "--skip", "sim,masks,report"]
-        + ["--allow-failed-checks"]
-        + [item for g in first for item in g]
-    )
+    said = io.StringIO()
+    with contextlib.redirect_stderr(said):  # the base's warnings are the edited build's to give
+        code = shrinkfold_main(
+            ["build", str(design), "-o", str(base), "--quiet", "--skip", "sim,masks,report"]
+            + ["--allow-failed-checks"]
+            + [item for g in first for item in g]
+        )
     if code != 0:
+        sys.stderr.write(said.getvalue())
         return code
     edited = out.parent / f"{design.stem}.json"
     try:
@@ -130,16 +135,6 @@ def build_with_overrides(design: Path, out: Path, overrides: Path, options: list
         return 1
     rest = [item for g in groups if g[0] not in SCRIPT_ONLY for item in g]
     return shrinkfold_main(["build", str(edited), "-o", str(out), "--quiet", *rest])
-
-
-def report_warnings(out: Path) -> None:
-    """The build's warnings on stderr, one line per kind (the CLI's lines: its ``--quiet``
-    runs here keep them to themselves), for the workbench to show."""
-    from shrinkfold.checks import read_checks
-    from shrinkfold.cli import warning_lines
-
-    for line in warning_lines(read_checks(out / "check.json")):
-        print(line, file=sys.stderr)
 
 
 def main(argv: list[str]) -> int:
@@ -156,14 +151,12 @@ def main(argv: list[str]) -> int:
     if len(argv) >= 5 and argv[0] == "build" and argv[3] == "--overrides":
         code = build_with_overrides(Path(argv[1]), Path(argv[2]), Path(argv[4]), argv[5:])
         if code == 0:
-            write_breps(Path(argv[2]))
-            report_warnings(Path(argv[2]))
+            write_breps(Path(argv[2]))  # the build printed its warnings (--quiet keeps them)
         return code
     if len(argv) >= 3 and argv[0] == "build":
         code = shrinkfold_main(["build", argv[1], "-o", argv[2], "--quiet", *argv[3:]])
         if code == 0:
-            write_breps(Path(argv[2]))
-            report_warnings(Path(argv[2]))
+            write_breps(Path(argv[2]))  # the build printed its warnings (--quiet keeps them)
         return code
     print("usage: bridge.py params DESIGN | build DESIGN OUT [options]", file=sys.stderr)
     return 2

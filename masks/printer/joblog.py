@@ -3,7 +3,8 @@ resumed after any failure.
 
 Events: ``job`` (file, sha256, layers), ``resume`` (from layer), ``reexpose`` (a layer whose
 exposure was interrupted, exposed again in full), ``layer_start``, ``exposure_on``,
-``exposure_end`` (on, off: the layer is finished), ``error`` (message), ``interrupted``,
+``exposure_begin`` (before the projector is switched on), ``exposure_end`` (on, off: the layer
+is finished), ``error`` (message), ``interrupted``,
 ``done``. A layer counts as finished when its ``exposure_end`` is logged (CONTRACT).
 """
 
@@ -93,7 +94,7 @@ def read_log(path: Path) -> LogState:
             sha, layers = str(entry["sha256"]), int(entry["layers"])
         elif kind == "layer_start":
             started.add(int(entry["layer"]))
-        elif kind == "exposure_on":
+        elif kind in ("exposure_begin", "exposure_on"):
             exposed.add(int(entry["layer"]))
         elif kind == "exposure_end":
             finished.add(int(entry["layer"]))

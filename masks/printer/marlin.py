@@ -189,20 +189,20 @@ class MarlinLink:
         pending: int | None = None  # a resend request waiting for its "ok"
         realigning = False
         resends = 0
-        noise: list[str] = []  # lines since the last one a board sends
+        noise, noise_at, noise_last = 0, 0.0, ""  # lines no board sends, since the last one
         what = f"sending line {n} ({command})"
         while True:
             line = self._readline(0.25)
             now = time.monotonic()
             if line is not None and not _MARLIN_LINE.match(line):
-                noise.append(line)
+                noise, noise_at, noise_last = noise + 1, now, line
                 line = None
             if line is None:
                 if now - last_rx > self.timeout_s:
-                    if noise:
+                    if noise and now - noise_at < self.timeout_s / 2:  # still babbling
                         raise ShrinkfoldError(
                             f"printer on {self.device} sent only unreadable lines for "
-                            f"{self.timeout_s:g} s ({len(noise)}, the last {noise[-1][:40]!r}) "
+                            f"{self.timeout_s:g} s ({noise}, the last {noise_last[:40]!r}) "
                             f"while {what}: is --baud right, is the cable sound?"
                         )
                     raise ShrinkfoldError(
@@ -214,7 +214,7 @@ class MarlinLink:
                     last_probe = now
                 continue
             last_rx = now
-            noise.clear()
+            noise = 0
             self._fatal_line(line, what)
             low = line.lower()
             match = _RESEND.match(line)

@@ -81,13 +81,6 @@ class WindowProjector:
 
     def __init__(self, display: int, size: tuple[int, int]) -> None:
         chosen = os.environ.get("SDL_VIDEODRIVER")
-        if not chosen and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
-            # SDL would fall back to its "offscreen" driver and expose the job into nothing
-            raise ShrinkfoldError(
-                f"--projector window:{display}: no display (DISPLAY and WAYLAND_DISPLAY are "
-                f"unset); on the console set SDL_VIDEODRIVER=kmsdrm, without a projector use "
-                f"--projector record:DIR"
-            )
         os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
         import pygame
 
@@ -95,10 +88,13 @@ class WindowProjector:
         pygame.display.init()
         driver = pygame.display.get_driver()
         if driver in ("offscreen", "dummy") and driver != chosen:
+            # where SDL finds no display it falls back to a driver that shows nothing: the job
+            # would be "exposed" into it
             pygame.display.quit()
             raise ShrinkfoldError(
                 f"--projector window:{display}: SDL found no display, only its '{driver}' "
-                f"driver, which shows nothing (set SDL_VIDEODRIVER={driver} to mean it)"
+                f"driver, which shows nothing (is DISPLAY set? --projector record:DIR writes "
+                f"the frames instead)"
             )
         count = pygame.display.get_num_displays()
         if not 0 <= display < count:

@@ -171,6 +171,7 @@ def print_job(options: PrintOptions) -> None:
             link.send("M400")  # answered only when the motion has stopped: the exposure gate
             exposure = job.exposure(i)
             progress.layer(k, exposure, len(todo) - k)
+            log.event("exposure_begin", layer=i)  # before the light: a crash in show() counts
             on = projector.show(i, job.slices[i])
             log.event("exposure_on", layer=i, on=on)
             projector.wait(exposure - (time.monotonic() - on))

@@ -68,7 +68,10 @@ def test_beyond_range_is_an_error_naming_patch_phi_range_and_fix() -> None:
         CAL.pattern_for(_patch("one_axis", 0.35))
     msg = str(err.value)
     assert "patch (0, 0)" in msg and "0.350" in msg and "0.313" in msg and "--patch-size" in msg
-    assert "use a larger patch" in msg
+    assert "use larger patches (up to 20 mm" in msg
+    with pytest.raises(ShrinkfoldError, match="lower the phi: 20 mm is the largest patch") as big:
+        CAL.for_patch_size(20.0).pattern_for(_patch("one_axis", 0.9))
+    assert "larger patches" not in str(big.value)
     # the advice holds: a larger patch reaches the phi, a smaller one reaches less
     assert CAL.for_patch_size(20.0).curves["one_axis"].phi_max > 0.35
     assert CAL.for_patch_size(8.0).curves["one_axis"].phi_max < 0.313

@@ -115,8 +115,11 @@ def test_printer_field_overshoot_in_mm() -> None:
     row = [Patch(0, c, (10 * c + 5, 5), "flat") for c in range(11)]
     bad = failed(run(*row))
     detail = bad["printer_field"][0].detail
-    assert "110.0 x 10.0 mm" in detail and "14.00 mm too wide (try" in detail
+    assert "110.0 x 10.0 mm" in detail and "14.00 mm too wide (try --printer mipsl_4k)" in detail
     assert "too tall" not in detail
+    wide = [Patch(0, c, (10 * c + 5, 5), "flat") for c in range(20)]  # 200 mm: no field holds it
+    detail = failed(run(*wide))["printer_field"][0].detail
+    assert detail.endswith("104.00 mm too wide"), detail
 
 
 def test_first_failure_is_one_line_naming_check_and_patch() -> None:

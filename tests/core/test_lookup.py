@@ -170,3 +170,29 @@ def test_malformed_lookup_is_a_clear_error(table: str, message: str) -> None:
         parse_calibration(head + body, "mine.toml")
     assert "mine.toml: [[lookup.one_axis]] 1" in str(err.value)
     assert "\n" not in str(err.value)
+
+
+def test_a_misspelt_template_field_is_warned_once_naming_the_file() -> None:
+    import warnings
+
+    from shrinkfold.errors import ShrinkfoldWarning
+
+    with warnings.catch_warnings():  # the shipped lookup's templates are all known fields
+        warnings.simplefilter("error", ShrinkfoldWarning)
+        parse_calibration(CAL.text, "shipped.toml")
+    head = CAL.text.split("[[lookup.")[0]
+    body = (
+        '[[lookup.one_axis]]\npattern = {kind = "bars", count = 1, lenght_mm = 5.0}\n'
+        'vary = "bar_width_mm"\nvalues = [0.5, 1.0]\nphi = [0.1, 0.2]\nchord_mm = [9.0, 9.0]\n'
+    )
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", ShrinkfoldWarning)
+        mine = parse_calibration(head + body, "mine.toml")
+        assert mine.lookup is not None
+        family = mine.lookup.families["one_axis"][0]
+        for width in (0.5, 0.7, 1.0):
+            family.pattern(width, "bottom")  # choosing patterns repeats nothing
+    messages = [str(w.message) for w in caught if issubclass(w.category, ShrinkfoldWarning)]
+    assert messages == [
+        "mine.toml: [[lookup.one_axis]] 1: unknown pattern fields ignored: lenght_mm (misspelt?)"
+    ]

@@ -379,17 +379,14 @@ def test_window_projector_headless(fast_job: Path, tmp_path: Path, boards: list[
     cmd[cmd.index("--projector") + 1] = "window:7"
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=120, env=env)
     assert res.returncode == 1 and "no such display" in res.stderr
-    # no display and no driver asked for: SDL would pick "offscreen" and expose into nothing
+    # no display and no driver asked for: SDL picks "offscreen" and would expose into nothing
     cmd[cmd.index("--projector") + 1] = "window:0"
     bare = {k: v for k, v in os.environ.items() if k not in ("SDL_VIDEODRIVER", "DISPLAY")}
     bare.pop("WAYLAND_DISPLAY", None)
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=120, env=bare)
-    assert res.returncode == 1 and "no display (DISPLAY and WAYLAND_DISPLAY" in res.stderr
-    res = subprocess.run(
-        cmd, capture_output=True, text=True, timeout=120, env={**bare, "DISPLAY": ":97"}
-    )
     assert res.returncode == 1, res.stderr
-    assert "SDL found no display, only its 'offscreen' driver" in res.stderr.splitlines()[-1]
+    last = res.stderr.strip().splitlines()[-1]
+    assert "SDL found no display, only its 'offscreen' driver" in last, res.stderr
 
 
 @pytest.mark.parametrize(

@@ -76,6 +76,17 @@ def test_an_ascii_stl_reads_whole(tmp_path: Path) -> None:
     _ascii_stl(path, c.vertices, c.faces)
     assert path.read_bytes().startswith(b"solid")
     assert len(stl.load(path).faces) == len(c.faces)
+    named = tmp_path / "named.stl"  # a solid's name in UTF-8 (bytes >= 127) is still ASCII STL
+    text = path.read_bytes().split(b"\n", 1)
+    named.write_bytes("solid Schale_größe".encode() + b"\n" + text[1])
+    assert len(stl.load(named).faces) == len(c.faces)
+
+
+BAD_CASES = 15  # len(_bad_cases(...)); test_every_bad_case_is_run holds the two together
+
+
+def test_every_bad_case_is_run(tmp_path: Path) -> None:
+    assert len(_bad_cases(tmp_path)) == BAD_CASES
 
 
 def _bad_cases(tmp: Path) -> list[tuple[Path, list[str], str]]:
@@ -156,7 +167,7 @@ def _bad_cases(tmp: Path) -> list[tuple[Path, list[str], str]]:
     return cases
 
 
-@pytest.mark.parametrize("index", range(15))
+@pytest.mark.parametrize("index", range(BAD_CASES))
 def test_bad_surface_inputs(cli: Callable[..., object], tmp_path: Path, index: int) -> None:
     src, extra, message = _bad_cases(tmp_path)[index]
     out = tmp_path / "out"

@@ -46,8 +46,8 @@ def _is_ascii(head: bytes, size: int) -> bool:
     header with "solid" too: a file exactly as long as its binary triangle count is binary."""
     if not head.lstrip().lower().startswith(b"solid"):
         return False
-    if any(byte >= 127 or (byte < 32 and byte not in b"\t\n\r") for byte in head):
-        return False
+    if any(byte < 32 and byte not in b"\t\n\r" for byte in head):
+        return False  # control bytes: a binary header (a solid's name may be UTF-8, so >= 127 is)
     if len(head) < 84:
         return True
     count = int.from_bytes(head[80:84], "little")
