@@ -6,9 +6,16 @@ pulls in OCP. Design scripts use ``from shrinkfold import Design, patch, Pattern
 
 from __future__ import annotations
 
+import os
 from typing import TYPE_CHECKING, Any
 
 __version__ = "0.1.0"
+
+# The solver's kernels run on numba's OpenMP layer (sim/kernels.py), and CHOLMOD uses OpenMP too.
+# GNU OpenMP's threads spin while they wait: on 2 busy cores that made the 20 mm benchmark 4x
+# slower (6.2 s against 1.5 s). libgomp reads this once, when it loads, so it is set here,
+# before anything can load it; a value the user set stays.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 _LAZY = {
     "Design": "shrinkfold.design",

@@ -28,18 +28,23 @@ Array = NDArray[np.float64]
 Evaluation = tuple[Array, Array, Array, NDArray[np.bool_]]
 
 
-def _threadsafe_layer() -> bool:
-    """Whether one of numba's thread-safe layers (tbb, OpenMP) loads on this machine: asking
-    for "threadsafe" where none does makes every parallel kernel raise."""
+def _threadsafe_layer() -> str | None:
+    """The thread-safe numba layer to ask for: OpenMP where it loads, else tbb, else None
+    (asking for one that does not load makes every parallel kernel raise).
+
+    OpenMP first: with Debian's libtbb 2021, numba's tbb pool can spin forever in
+    tbb::finalize when the interpreter exits. Seen on `calibrate --synthesize`, after its work
+    was written (gdb: unload_tbb -> tbb::finalize -> sched_yield at 100 % CPU); numba's
+    "threadsafe" choice takes tbb before OpenMP, so the layer is named."""
     import importlib
 
-    for pool in ("numba.np.ufunc.tbbpool", "numba.np.ufunc.omppool"):
+    for layer in ("omp", "tbb"):
         try:
-            importlib.import_module(pool)
+            importlib.import_module(f"numba.np.ufunc.{layer}pool")
         except (ImportError, OSError):
             continue
-        return True
-    return False
+        return layer
+    return None
 
 
 try:  # numba is a pinned dependency; its absence (or SHRINKFOLD_NUMBA=0) selects numpy
@@ -47,10 +52,10 @@ try:  # numba is a pinned dependency; its absence (or SHRINKFOLD_NUMBA=0) select
         raise ImportError("SHRINKFOLD_NUMBA=0")
     import numba
 
-    if "NUMBA_THREADING_LAYER" not in os.environ and _threadsafe_layer():
-        # tbb or OpenMP, never the workqueue layer, which aborts when two threads launch kernels
-        # at once (a build may run in a thread); where neither loads, numba's default stays
-        numba.config.THREADING_LAYER = "threadsafe"  # type: ignore[attr-defined]
+    if "NUMBA_THREADING_LAYER" not in os.environ and (_layer := _threadsafe_layer()):
+        # never the workqueue layer, which aborts when two threads launch kernels at once (a
+        # build may run in a thread); where neither loads, numba's default stays
+        numba.config.THREADING_LAYER = _layer  # type: ignore[attr-defined]
     AVAILABLE = True
 except ImportError:  # pragma: no cover - exercised with SHRINKFOLD_NUMBA=0
     AVAILABLE = False

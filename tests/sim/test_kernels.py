@@ -239,3 +239,35 @@ def test_numba_can_be_switched_off_and_the_fold_is_the_same() -> None:
     assert float(out["0"][2]) == pytest.approx(float(out["1"][2]), rel=1e-8)
     # the same path to rounding: a wrong preconditioner would change the steps, not the fold
     assert abs(int(out["0"][3]) - int(out["1"][3])) <= max(2, int(out["1"][3]) // 20)
+
+
+def test_the_kernels_run_on_openmp_where_it_loads() -> None:
+    """OpenMP, not numba's first "threadsafe" choice tbb: Debian's libtbb can spin forever in
+    its finalize at interpreter exit (sim/kernels.py). A process that ran a parallel kernel
+    says which layer ran it and exits. OMP_WAIT_POLICY: shrinkfold/__init__.py."""
+    code = (
+        "import numpy as np, numba\n"
+        "from shrinkfold.sim import kernels\n"
+        "from shrinkfold.sim.kernels import csr_product\n"
+        "import scipy.sparse as sp\n"
+        "A = sp.random(200, 200, density=0.05, format='csr', random_state=1)\n"
+        "x = np.ones((200, 3))\n"
+        "out = np.empty((200, 3))\n"
+        "csr_product(A, x, out)\n"
+        "print(os.environ['OMP_WAIT_POLICY'], numba.threading_layer())\n"
+    )
+    env = {k: v for k, v in os.environ.items() if k != "OMP_WAIT_POLICY"}
+    run = subprocess.run(
+        [sys.executable, "-c", "import os\n" + code],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env=env,
+    )
+    assert run.returncode == 0, run.stderr
+    try:
+        import numba.np.ufunc.omppool  # noqa: F401
+    except (ImportError, OSError):
+        pytest.skip("numba's OpenMP layer does not load here")
+    # and its threads sleep while they wait (spinning made 2 busy cores 4x slower)
+    assert run.stdout.split()[-2:] == ["PASSIVE", "omp"], run.stdout
