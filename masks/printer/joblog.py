@@ -1,11 +1,11 @@
 """The job log: one JSON object per line, flushed and synced per event, so that a print can be
 resumed after any failure.
 
-Events: ``job`` (file, sha256, layers), ``resume`` (from layer), ``reexpose`` (a layer whose
-exposure was interrupted, exposed again in full), ``layer_start``, ``exposure_on``,
-``exposure_begin`` (before the projector is switched on), ``exposure_end`` (on, off: the layer
-is finished), ``error`` (message), ``interrupted``,
-``done``. A layer counts as finished when its ``exposure_end`` is logged (CONTRACT).
+Events: ``job`` (file, sha256, layers), ``resume`` (from layer, the layers finished before),
+``reexpose`` (a layer whose exposure was interrupted, exposed again in full), ``layer_start``,
+``exposure_begin`` (before the projector is switched on), ``exposure_on``, ``exposure_end`` (on,
+off: the layer is finished), ``error`` (message), ``interrupted``, ``done``. A layer counts as
+finished when its ``exposure_end`` is logged (CONTRACT), or when a ``resume`` lists it.
 """
 
 from __future__ import annotations
@@ -98,6 +98,8 @@ def read_log(path: Path) -> LogState:
             exposed.add(int(entry["layer"]))
         elif kind == "exposure_end":
             finished.add(int(entry["layer"]))
+        elif kind == "resume":  # the layers finished before, carried into this log
+            finished.update(int(layer) for layer in entry.get("finished", []))
         elif kind == "done":
             done = True
     if sha is None:

@@ -129,6 +129,7 @@ def print_job(options: PrintOptions) -> None:
     layers = range(job.layers)
     todo = list(layers)
     reexpose: list[tuple[int, str]] = []  # (layer, why)
+    carried: list[int] = []  # layers the resumed log had finished
     if options.resume is not None:
         state = read_log(options.resume)
         if state.sha256 != job.sha256:
@@ -137,6 +138,7 @@ def print_job(options: PrintOptions) -> None:
                 f"{state.sha256[:12]}..., {options.job} is {job.sha256[:12]}...)"
             )
         todo = [i for i in layers if i not in state.finished]
+        carried = sorted(state.finished)
         reexpose = [(i, state.reexpose_reason(i)) for i in sorted(state.interrupted)]
         if not todo:
             if not options.quiet:
@@ -156,7 +158,9 @@ def print_job(options: PrintOptions) -> None:
             "job", job=str(options.job), sha256=job.sha256, layers=job.layers, port=options.port
         )
         if options.resume is not None:
-            log.event("resume", from_layer=todo[0], layers_left=len(todo))
+            # the finished layers go into the new log too: resumed into another --log, a
+            # later --resume of that log must not expose them again
+            log.event("resume", from_layer=todo[0], layers_left=len(todo), finished=carried)
             for i, why in reexpose:
                 log.event("reexpose", layer=i, reason=why)
         link.connect()

@@ -229,6 +229,8 @@ def test_fatal_fault_then_resume_completes(
     kinds = [e["event"] for e in entries]
     assert "error" in kinds and "resume" in kinds and kinds[-1] == "done"
     assert any(e["event"] == "reexpose" and e["layer"] == left[0] for e in entries)
+    # the resume carries the layers finished before (a resume into another --log keeps them)
+    assert [e["finished"] for e in entries if e["event"] == "resume"] == [sorted(done_before)]
 
 
 def test_kill_mid_exposure_then_resume_reexposes_that_layer_in_full(
@@ -426,3 +428,16 @@ def test_the_log_tells_a_layer_cut_mid_exposure_from_one_never_exposed(tmp_path:
     assert state.finished == {0} and state.interrupted == {1, 2}
     assert state.reexpose_reason(1).startswith("its exposure was interrupted")
     assert state.reexpose_reason(2).startswith("it was started but its exposure never began")
+
+
+def test_a_log_resumed_into_another_keeps_the_layers_finished_before(tmp_path: Path) -> None:
+    from shrinkfold.masks.printer.joblog import JobLog, read_log
+
+    path = tmp_path / "second.log.jsonl"  # `print --log second --resume first`, cut again
+    log = JobLog(path)
+    log.event("job", job="x.sl1", sha256="ab" * 32, layers=4, port="/dev/null")
+    log.event("resume", from_layer=2, layers_left=2, finished=[0, 1])
+    log.event("layer_start", layer=2)
+    log.event("exposure_end", layer=2, on=1.0, off=2.0)
+    log.close()
+    assert read_log(path).finished == {0, 1, 2}
