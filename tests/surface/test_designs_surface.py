@@ -107,7 +107,9 @@ def test_bowl_warns_that_its_metric_is_out_of_reach(
     assert flattening["detail"].startswith("each triangle's scale aimed within 3.7 %")
     quiet = cli("build", DESIGNS / "bowl.py", "-o", tmp_path / "q", "--skip", "sim,masks,report",
                 "--quiet")  # fmt: skip
-    assert quiet.returncode == 0 and "warning" not in quiet.stderr
+    # --quiet silences the progress, not the warnings
+    warned = [ln for ln in run.stderr.splitlines() if ln.startswith("shrinkfold: warning:")]
+    assert quiet.returncode == 0 and quiet.stderr.splitlines() == warned, quiet.stderr
 
 
 def test_a_dome_without_clamps_warns_what_it_needs(cli: Callable[..., Run], tmp_path: Path) -> None:
