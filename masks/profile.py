@@ -7,13 +7,12 @@ from __future__ import annotations
 
 import math
 import tomllib
-import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Final
 
-from shrinkfold.errors import ShrinkfoldError, ShrinkfoldWarning
+from shrinkfold.errors import ShrinkfoldError, warn_unknown
 from shrinkfold.paths import templates_dir
 
 DEFAULT_PRINTER: Final = "mipsl_1080p"
@@ -220,13 +219,7 @@ def parse_profile(text: str, source: str) -> PrinterProfile:
                     f"'*', ';' or line breaks"
                 )
     unknown = [key for key in doc if key not in PROFILE_KEYS]
-    if unknown:  # read past, but a misspelt optional key would silently keep its default
-        warnings.warn(
-            f"{source}: unknown keys ignored: {', '.join(unknown)} (misspelt? known: "
-            f"{', '.join(PROFILE_KEYS)})",
-            ShrinkfoldWarning,
-            stacklevel=2,
-        )
+    warn_unknown(source, unknown, "keys", f"misspelt? known: {', '.join(PROFILE_KEYS)}")
     return PrinterProfile(
         name=str(doc.get("name", Path(source).stem)),
         description=str(doc.get("description", "")),

@@ -13,13 +13,12 @@ from __future__ import annotations
 
 import json
 import math
-import warnings
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Final, Literal, cast, get_args
 
-from shrinkfold.errors import ShrinkfoldError, ShrinkfoldWarning, atomic_write_text, where_patch
+from shrinkfold.errors import ShrinkfoldError, atomic_write_text, warn_unknown, where_patch
 from shrinkfold.rules import FLAT_PHI, GRID_TOL_MM, MIN_FEATURE_MM, PATTERN_CLEARANCE_MM
 
 CODES_VERSION: Final = 1
@@ -485,17 +484,6 @@ class _Reader:
             if key not in allowed:
                 self.unknown.append(f"{where} '{key}'" if where else f"'{key}'")
 
-    def warn_unknown(self) -> None:
-        if not self.unknown:
-            return
-        shown = ", ".join(self.unknown[:5])
-        more = f" and {len(self.unknown) - 5} more" if len(self.unknown) > 5 else ""
-        warnings.warn(
-            f"{self.source}: unknown fields ignored: {shown}{more} (misspelt?)",
-            ShrinkfoldWarning,
-            stacklevel=3,
-        )
-
     def fail(self, where: str | None, message: str) -> ShrinkfoldError:
         parts = [self.source] + ([where] if where else []) + [message]
         return ShrinkfoldError(": ".join(parts))
@@ -824,7 +812,7 @@ def parse_codes(doc: Any, source: str = "codes") -> Codes:
     """Validate a decoded ``codes.json`` document into :class:`Codes`."""
     reader = _Reader(source)
     codes = reader.codes(doc)
-    reader.warn_unknown()
+    warn_unknown(reader.source, reader.unknown)
     return codes
 
 
@@ -839,7 +827,7 @@ def parse_pattern(obj: Any, source: str = "pattern", patch_size_mm: float | None
     """
     reader = _Reader(source)
     pattern = reader.pattern(obj, None)
-    reader.warn_unknown()
+    warn_unknown(reader.source, reader.unknown)
     try:
         validate_pattern(pattern, patch_size_mm)
     except ValueError as exc:

@@ -11,7 +11,8 @@ import math
 import os
 import shutil
 import tempfile
-from collections.abc import Iterator
+import warnings
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 
 
@@ -24,6 +25,21 @@ class ShrinkfoldError(Exception):
 
     def __init__(self, message: str) -> None:
         super().__init__(" ".join(message.split()))
+
+
+def warn_unknown(
+    where: str, names: Sequence[str], what: str = "fields", hint: str = "misspelt?"
+) -> None:
+    """One warning naming the ``names`` a reader read past (up to 5, then how many more): the
+    formats let readers ignore what they do not know, but a misspelt optional name would
+    otherwise keep its default unseen."""
+    if not names:
+        return
+    shown = ", ".join(names[:5])
+    more = f" and {len(names) - 5} more" if len(names) > 5 else ""
+    warnings.warn(
+        f"{where}: unknown {what} ignored: {shown}{more} ({hint})", ShrinkfoldWarning, stacklevel=3
+    )
 
 
 def check_positive_mm(option: str, value: float) -> None:

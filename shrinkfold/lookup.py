@@ -35,7 +35,7 @@ import numpy as np
 
 from shrinkfold.arcs import rescale_phi
 from shrinkfold.codes import NO_PATTERN, PATTERN_FIELDS, Pattern, parse_pattern
-from shrinkfold.errors import ShrinkfoldError, ShrinkfoldWarning
+from shrinkfold.errors import ShrinkfoldError, ShrinkfoldWarning, warn_unknown
 from shrinkfold.rules import MIN_FEATURE_MM
 
 #: Pattern JSON fields that are lengths (scaled with the patch size), dotted for ``params``.
@@ -343,13 +343,9 @@ def parse_family(raw: Any, ptype: str, index: int, source: str) -> Family:
         if template.get("kind") not in KINDS_FOR_TYPE[ptype]:
             allowed = ", ".join(KINDS_FOR_TYPE[ptype])
             raise ValueError(f"pattern kind {template.get('kind')!r}: allowed {allowed}")
-        unknown = [key for key in template if key not in PATTERN_FIELDS]
-        if unknown:
-            warnings.warn(
-                f"{where}: unknown pattern fields ignored: {', '.join(unknown)} (misspelt?)",
-                ShrinkfoldWarning,
-                stacklevel=2,
-            )
+        warn_unknown(
+            where, [key for key in template if key not in PATTERN_FIELDS], "pattern fields"
+        )
         vary = raw.get("vary")
         if vary not in LENGTH_FIELDS:
             raise ValueError(f"'vary' {vary!r}: allowed {', '.join(LENGTH_FIELDS)}")
