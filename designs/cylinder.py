@@ -65,6 +65,8 @@ def build(
         )
         return p[:, 0], p[:, 1], p[:, 2]
 
+    if not spacing_mm > 0:
+        raise ValueError(f"spacing_mm is {spacing_mm:g}, must be > 0")
     n_u = max(2, math.ceil(R * length_mm / spacing_mm) + 1)
     n_v = max(2, math.ceil(R * width_mm / spacing_mm) + 1)
     return Design(

@@ -62,6 +62,8 @@ def build(
     def f(u: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         return u, r1 * np.sin(t), r1 * (1.0 - np.cos(t)) - u * u / (2.0 * r2)
 
+    if not spacing_mm > 0:
+        raise ValueError(f"spacing_mm is {spacing_mm:g}, must be > 0")
     n_u = max(2, math.ceil(R * length_mm / spacing_mm) + 1)
     n_v = max(2, math.ceil(R * width_mm / spacing_mm) + 1)
     return Design(

@@ -22,6 +22,13 @@ from shrinkfold.surface.mesh import TriSurface
 #: Default triangulation spacing (mm): fine against 10 mm patches, fast to flatten.
 DEFAULT_SPACING_MM: Final = 0.8
 
+#: Most points an analytic target is sampled with: a 50 mm bowl at 0.07 mm spacing, far finer
+#: than 10 mm patches need, and well inside memory for the triangulation and the mapper.
+MAX_TARGET_POINTS: Final = 500_000
+
+#: Point-polygon pairs the ring tests take at once (their temporaries stay near 100 MB).
+_RING_BLOCK: Final = 2_000_000
+
 HeightFunction = Callable[[NDArray[np.float64], NDArray[np.float64]], NDArray[np.float64]]
 ParametricFunction = Callable[
     [NDArray[np.float64], NDArray[np.float64]],
@@ -53,8 +60,24 @@ def _resample_ring(ring: NDArray[np.float64], spacing: float) -> NDArray[np.floa
     return np.concatenate(out)
 
 
+def _in_blocks(
+    test: Callable[[NDArray[np.float64], NDArray[np.float64]], NDArray[np.generic]],
+    points: NDArray[np.float64],
+    ring: NDArray[np.float64],
+) -> NDArray[np.generic]:
+    """``test(points, ring)`` over blocks of points, so its (k, n) temporaries stay bounded."""
+    step = max(1, _RING_BLOCK // max(1, len(ring)))
+    if len(points) <= step:
+        return test(points, ring)
+    return np.concatenate([test(points[i : i + step], ring) for i in range(0, len(points), step)])
+
+
 def _inside(points: NDArray[np.float64], ring: NDArray[np.float64]) -> NDArray[np.bool_]:
     """(k,) even-odd point-in-polygon test of (k, 2) points against a (n, 2) ring."""
+    return np.asarray(_in_blocks(_inside_block, points, ring), dtype=np.bool_)
+
+
+def _inside_block(points: NDArray[np.float64], ring: NDArray[np.float64]) -> NDArray[np.bool_]:
     x, y = points[:, 0:1], points[:, 1:2]
     x0, y0 = ring[:, 0][None, :], ring[:, 1][None, :]
     x1, y1 = np.roll(ring[:, 0], -1)[None, :], np.roll(ring[:, 1], -1)[None, :]
@@ -67,6 +90,13 @@ def _inside(points: NDArray[np.float64], ring: NDArray[np.float64]) -> NDArray[n
 def _distance_to_ring(
     points: NDArray[np.float64], ring: NDArray[np.float64]
 ) -> NDArray[np.float64]:
+    """(k,) distance (mm) of each of the (k, 2) points to the closed (n, 2) ring."""
+    return np.asarray(_in_blocks(_ring_distance_block, points, ring), dtype=np.float64)
+
+
+def _ring_distance_block(
+    points: NDArray[np.float64], ring: NDArray[np.float64]
+) -> NDArray[np.float64]:
     a, b = ring, np.roll(ring, -1, axis=0)
     ab = b - a
     t = np.clip(
@@ -76,6 +106,40 @@ def _distance_to_ring(
     )
     closest = a[None] + t[..., None] * ab[None]
     return np.asarray(np.linalg.norm(points[:, None, :] - closest, axis=-1).min(axis=1))
+
+
+def check_sample_count(source: str, count: float, what: str, finer: str) -> None:
+    """Refuse a sampling of ``count`` points over :data:`MAX_TARGET_POINTS`, before it is made.
+
+    ``what`` names the setting that asked for it, ``finer`` the advice (both are the message's)."""
+    if count > MAX_TARGET_POINTS:
+        raise ShrinkfoldError(
+            f"{source}: {what} would sample the target with about {count:,.0f} points "
+            f"(at most {MAX_TARGET_POINTS:,}): {finer}"
+        )
+
+
+def sample_bound(ring: NDArray[np.float64], spacing: float) -> float:
+    """At least as many points as a height field over ``ring`` (n, 2) mm samples at ``spacing``
+    mm before it drops those outside: its hexagonal grid over the bounding box and the
+    resampled ring."""
+    lo, hi = ring.min(axis=0), ring.max(axis=0)
+    perimeter = float(np.linalg.norm(np.diff(ring, axis=0, append=ring[:1]), axis=1).sum())
+    rows = (hi[1] - lo[1] + spacing) / (spacing * math.sqrt(3) / 2) + 1
+    per_row = (hi[0] - lo[0] + 2 * spacing) / spacing + 1
+    return float(rows * per_row + perimeter / spacing + len(ring))
+
+
+def _coarsest(ring: NDArray[np.float64], spacing: float) -> float:
+    """The finest spacing (mm, 2 significant digits) at which a height field over ``ring``
+    stays within :data:`MAX_TARGET_POINTS`, from one at ``spacing`` that does not."""
+    count = sample_bound(ring, spacing)
+    needed = spacing * math.sqrt(count / MAX_TARGET_POINTS)  # the grid's 1 / spacing^2
+    unit = 10.0 ** (math.floor(math.log10(needed)) - 1)
+    candidate = math.ceil(needed / unit) * unit
+    while sample_bound(ring, candidate) > MAX_TARGET_POINTS:  # the ring's 1 / spacing
+        candidate += unit
+    return float(f"{candidate:.3g}")
 
 
 class AnalyticSurface:
@@ -106,7 +170,18 @@ class HeightField(AnalyticSurface):
         ring = np.asarray(self.outline, dtype=np.float64)
         if ring.ndim != 2 or ring.shape[1] != 2 or len(ring) < 3:
             raise ShrinkfoldError(f"{source}: a height field's outline needs >= 3 [x, y] points")
+        if not np.all(np.isfinite(ring)):
+            raise ShrinkfoldError(f"{source}: a height field's outline has a non-finite point")
         h = float(self.spacing_mm)
+        if not (math.isfinite(h) and h > 0):
+            raise ShrinkfoldError(f"{source}: a height field's spacing_mm is {h:g}, must be > 0")
+        count = sample_bound(ring, h)
+        check_sample_count(
+            source,
+            count,
+            f"spacing_mm {h:g}",
+            f"use spacing_mm {_coarsest(ring, h):g} or coarser",
+        )
         boundary = _resample_ring(ring, h)
         lo, hi = ring.min(axis=0), ring.max(axis=0)
         ys = np.arange(lo[1], hi[1] + h, h * math.sqrt(3) / 2)
@@ -122,6 +197,16 @@ class HeightField(AnalyticSurface):
         tri = Delaunay(pts).simplices.astype(np.int64)
         centroids = pts[tri].mean(axis=1)
         tri = tri[_inside(centroids, ring)]
+        # Qhull joins collinear boundary points into zero-area triangles, which share no edge
+        # with the rest (a part in pieces); drop them and the points no triangle keeps
+        corner = pts[tri]
+        edge_a, edge_b = corner[:, 1] - corner[:, 0], corner[:, 2] - corner[:, 0]
+        area = 0.5 * np.abs(edge_a[:, 0] * edge_b[:, 1] - edge_a[:, 1] * edge_b[:, 0])
+        tri = tri[area > 1e-6 * h * h]
+        used = np.unique(tri)
+        renumber = np.full(len(pts), -1, dtype=np.int64)
+        renumber[used] = np.arange(len(used))
+        pts, tri = pts[used], renumber[tri]
         zs = np.asarray(self.z(pts[:, 0], pts[:, 1]), dtype=np.float64)
         if zs.shape != (len(pts),):
             raise ShrinkfoldError(f"{source}: the height function must return one z per (x, y)")
@@ -147,6 +232,12 @@ class ParametricSurface(AnalyticSurface):
     def triangulate(self, source: str) -> TriSurface:
         if self.n_u < 2 or self.n_v < 2:
             raise ShrinkfoldError(f"{source}: a parametric surface needs n_u, n_v >= 2")
+        check_sample_count(
+            source,
+            float(self.n_u) * float(self.n_v),
+            f"a parametric surface of {self.n_u} x {self.n_v} samples",
+            "sample it more coarsely (a design's spacing_mm)",
+        )
         u = np.linspace(*self.u_range, self.n_u)
         v = np.linspace(*self.v_range, self.n_v)
         uu, vv = np.meshgrid(u, v, indexing="ij")
