@@ -19,6 +19,11 @@ DEFAULT_PRINTER: Final = "mipsl_1080p"
 ORIENTATIONS: Final = ("landscape", "portrait")
 
 
+#: Most pixels a profile's display may have per side: past a 16K panel (15360 x 8640), and a
+#: mask of the largest allowed display still fits in memory.
+MAX_DISPLAY_PIXELS = 16384
+
+
 @dataclass(frozen=True)
 class PrinterProfile:
     """A mask-projection printer.
@@ -218,6 +223,13 @@ def parse_profile(text: str, source: str) -> PrinterProfile:
                     f"{source}: {key} line {line!r}: one G-code command per line, without "
                     f"'*', ';' or line breaks"
                 )
+    for key in ("display_pixels_x", "display_pixels_y"):
+        pixels = positive(key, int)
+        if pixels > MAX_DISPLAY_PIXELS:
+            raise ShrinkfoldError(
+                f"{source}: '{key}' is {pixels}, more than any projector has (at most "
+                f"{MAX_DISPLAY_PIXELS}; a 16K panel has 15360)"
+            )
     unknown = [key for key in doc if key not in PROFILE_KEYS]
     warn_unknown(source, unknown, "keys", f"misspelt? known: {', '.join(PROFILE_KEYS)}")
     return PrinterProfile(
@@ -241,6 +253,13 @@ def parse_profile(text: str, source: str) -> PrinterProfile:
         peel_s=non_negative("peel_s"),
         settle_s=non_negative("settle_s"),
     )
+
+
+def recorded_source(source: str) -> str:
+    """A profile's source as a job records it: a file's absolute path (so a later ``masks OUT``
+    run from another folder finds it again), anything else as it is."""
+    path = Path(source)
+    return str(path.resolve()) if path.is_file() else source
 
 
 def shipped_profiles() -> list[str]:

@@ -18,7 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 from shrinkfold.masks.frame import SIDES, Frame, PrintSide, side_frame
 from shrinkfold.masks.outline import write_outline
-from shrinkfold.masks.profile import PrinterProfile
+from shrinkfold.masks.profile import PrinterProfile, recorded_source
 from shrinkfold.masks.raster import pixel_area, rasterize
 from shrinkfold.masks.sl1 import JOB_VERSION, encode_png, write_sl1
 from shrinkfold.masks.slicing import LayerSlice, slice_side
@@ -103,7 +103,7 @@ def job_settings(
         "side": sm.side,
         "printer": {
             "name": profile.name,
-            "source": profile.source,
+            "source": recorded_source(profile.source),
             "display_pixels": [profile.display_pixels_x, profile.display_pixels_y],
             "pixel_pitch_um": profile.pixel_pitch_um,
             "layer_height_mm": layer_h,

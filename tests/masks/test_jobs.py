@@ -266,6 +266,27 @@ def test_masks_command_refuses_a_too_big_part_and_a_bad_layer_height(
     assert "'mipsl_4k'" in field_detail()
 
 
+def test_a_profile_file_given_relative_to_another_folder_stays_the_builds(
+    built: dict[str, Path], tmp_path: Path, cli: Callable[..., Run]
+) -> None:
+    import shutil
+
+    out = tmp_path / "copied"
+    shutil.copytree(built["coupons"], out)
+    text = (Path(__file__).resolve().parents[2] / "templates/printers/mipsl_4k.toml").read_text()
+    bench = tmp_path / "bench"
+    bench.mkdir()
+    (bench / "lab_bench.toml").write_text(text.replace('name = "mipsl_4k"', 'name = "lab_bench"'))
+    res = cli("masks", out, "--printer", "lab_bench.toml", cwd=bench)
+    assert res.returncode == 0, res.stderr
+    recorded = json.loads((out / "bottom.job.json").read_text())["printer"]["source"]
+    assert recorded == str((bench / "lab_bench.toml").resolve())
+    res = cli("masks", out)  # from tmp_path, neither the build's folder nor the profile's
+    assert res.returncode == 0, res.stderr
+    assert json.loads((out / "bottom.job.json").read_text())["printer"]["name"] == "lab_bench"
+    assert Image.open(out / "masks" / "bottom" / "00000.png").size == (3840, 2160)
+
+
 def test_a_side_without_resin_gets_no_job(built: dict[str, Path], tmp_path: Path) -> None:
     import dataclasses
 

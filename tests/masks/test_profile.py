@@ -25,6 +25,10 @@ def test_shipped_profiles() -> None:
         (("pixel_pitch_um = 50.0\n", ""), "lacks 'pixel_pitch_um'"),
         (("G1 Z{z_mm} F150", "G1 Z{height} F150"), "unknown placeholder"),
         (("baud = 115200", 'baud = "fast"'), "'baud' has the wrong type"),
+        (
+            ("display_pixels_y = 1080", "display_pixels_y = 100000"),
+            "'display_pixels_y' is 100000, more than any projector has",
+        ),
     ],
 )
 def test_bad_profiles(tmp_path: Path, edit: tuple[str, str], needle: str) -> None:
