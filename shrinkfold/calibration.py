@@ -27,7 +27,7 @@ import functools
 import hashlib
 import math
 import tomllib
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Final, Literal, cast
@@ -57,6 +57,14 @@ SHIPPED_DIR: Final = Path(__file__).parent / "data" / "calibration"
 PATCH_SCALE_RANGE: Final = (0.5, 2.0)
 #: Tolerance of curvature against depth / width in a calibration file (Table 2 rounds to 1e-3).
 CURVATURE_ROUNDING: Final = 2e-3
+
+
+def distinct(value: float, limit: float, digits: int = 3) -> str:
+    """``value`` with ``digits`` decimals, or as many more (up to 9) as it takes not to read as
+    ``limit`` at that precision: "phi 0.3130001 is beyond 0.313", not "0.313 is beyond 0.313"."""
+    while digits < 9 and f"{value:.{digits}f}" == f"{limit:.{digits}f}":
+        digits += 1
+    return f"{value:.{digits}f}"
 
 
 @dataclass(frozen=True)
@@ -285,7 +293,8 @@ class Calibration:
                 else f"lower the phi: {largest:g} mm is the largest patch it covers"
             )
             raise ShrinkfoldError(
-                f"{patch.where}: phi {patch.phi:.3f} is beyond the {patch.type} calibration range "
+                f"{patch.where}: phi {distinct(patch.phi, curve.phi_max)} is beyond the "
+                f"{patch.type} calibration range "
                 f"{FLAT_PHI:g}-{curve.phi_max:.3f} (calibration '{self.name}' at "
                 f"{self.patch_size_mm:g} mm patches); {advice}"
             )
@@ -306,12 +315,15 @@ class Calibration:
         }
 
 
-def _check_monotone(source: str, ptype: str, curve: Curve) -> None:
+def _check_monotone(
+    source: str, ptype: str, curve: Curve, row_names: Sequence[str] | None = None
+) -> None:
     for i in range(1, len(curve.samples)):
+        where = row_names[i] if row_names else f"{ptype} row {i + 1}"
         for label, values in (("bar_width_mm", curve.widths_mm), ("curvature", curve.phis)):
             if not values[i] > values[i - 1]:
                 raise ShrinkfoldError(
-                    f"{source}: {ptype} row {i + 1} ('{curve.samples[i]}'): {label} "
+                    f"{source}: {where} ('{curve.samples[i]}'): {label} "
                     f"{values[i]:g} is not above the previous row's {values[i - 1]:g}; "
                     f"the calibration must increase monotonically"
                 )
@@ -337,8 +349,12 @@ def _shrink_ratio_from_uncoated(
     return float(np.mean(ratios))
 
 
-def parse_calibration(text: str, source: str) -> Calibration:
-    """Validate calibration TOML text.
+def parse_calibration(
+    text: str, source: str, row_names: Mapping[str, Sequence[str]] | None = None
+) -> Calibration:
+    """Validate calibration TOML text. ``row_names`` names each [[one_axis]] / [[dual_axis]]
+    row in messages where the rows came from elsewhere (``shrinkfold calibrate`` passes the
+    CSV's "line N"), instead of "one_axis row 3".
 
     Raises:
         ShrinkfoldError: naming ``source``, the curve, the row and the column.
@@ -372,8 +388,9 @@ def parse_calibration(text: str, source: str) -> Calibration:
                 f"{source}: needs at least two [[{ptype}]] rows (the uncoated coupon and one more)"
             )
         cols: dict[str, list[Any]] = {k: [] for k in ROW_FIELDS}
+        names = list(row_names[ptype]) if row_names and len(row_names[ptype]) == len(rows) else []
         for i, row in enumerate(rows):
-            where = f"{ptype} row {i + 1}"
+            where = names[i] if names else f"{ptype} row {i + 1}"
             if not isinstance(row, dict):
                 raise ShrinkfoldError(f"{source}: {where}: must be a table")
             cols["sample"].append(str(row.get("sample", i + 1)))
@@ -387,8 +404,8 @@ def parse_calibration(text: str, source: str) -> Calibration:
                 )
         if cols["bar_width_mm"][0] != 0.0:
             raise ShrinkfoldError(
-                f"{source}: {ptype} row 1: the first row must be the uncoated coupon "
-                f"(bar_width_mm = 0)"
+                f"{source}: {names[0] if names else f'{ptype} row 1'}: the first {ptype} row "
+                f"must be the uncoated coupon (bar_width_mm = 0)"
             )
         curve = Curve(
             samples=tuple(cols["sample"]),
@@ -397,7 +414,7 @@ def parse_calibration(text: str, source: str) -> Calibration:
             depths_mm=tuple(cols["depth_mm"]),
             chords_mm=tuple(cols["width_mm"]),
         )
-        _check_monotone(source, ptype, curve)
+        _check_monotone(source, ptype, curve, names)
         curves[ptype] = curve
     ratio = doc.get("shrink_ratio")
     if ratio is None:

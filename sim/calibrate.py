@@ -60,7 +60,7 @@ def rows_from_csv(path: Path) -> dict[str, list[dict[str, str]]]:
     out: dict[str, list[dict[str, str]]] = {"one_axis": [], "dual_axis": []}
     for n, line in numbered[1:]:
         cells = [c.strip() for c in next(csv.reader([line]))]
-        if len(cells) < len(header):
+        if len(cells) != len(header):
             raise ShrinkfoldError(
                 f"{path}: line {n}: {len(cells)} fields, the header has {len(header)}"
             )
@@ -81,7 +81,7 @@ def rows_from_csv(path: Path) -> dict[str, list[dict[str, str]]]:
                     f"{path}: line {n}: {column} {row[column]} must be a finite number "
                     f"{'>= 0' if column == 'bar_width_mm' else '> 0'}"
                 )
-        out[row["pattern"]].append(row)
+        out[row["pattern"]].append({**row, "line": str(n)})
     return out
 
 
@@ -201,8 +201,11 @@ def calibrate(
     source = str(measurements) if measurements is not None else base.source
     name = out.stem
     # validate the measurements through the same reader as any calibration file
+    lines = (
+        None if rows is None else {t: [f"line {r['line']}" for r in rs] for t, rs in rows.items()}
+    )
     draft = parse_calibration(
-        toml_text(base, rows, dict(base.sim), name, source), str(measurements or out)
+        toml_text(base, rows, dict(base.sim), name, source), str(measurements or out), lines
     )
     simulator = CouponSimulator(
         draft.measured_patch_mm, draft.film_thickness_mm, draft.resin_thickness_mm, element_mm

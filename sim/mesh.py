@@ -242,6 +242,12 @@ def build_mesh(
     xs = np.asarray(x0 + (np.arange(nx) + 0.5) * hx, dtype=np.float64)
     ys = np.asarray(y0 + (np.arange(ny) + 0.5) * hy, dtype=np.float64)
     film = _face_connected(cells_inside(layout.pieces, xs, ys))
+    if not film.any():
+        raise ShrinkfoldError(
+            f"simulation: element edge {element_mm:g} mm is too coarse for the "
+            f"{x1 - x0:.3g} x {y1 - y0:.3g} mm film: no element's centre lies on it "
+            f"(use a finer --element-mm)"
+        )
     share: dict[str, NDArray[np.float64]] = {}
     for side in ("top", "bottom"):
         polygons = [p for r in layout.resin[side] for p in r.polygons]

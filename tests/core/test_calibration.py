@@ -77,6 +77,10 @@ def test_beyond_range_is_an_error_naming_patch_phi_range_and_fix() -> None:
     assert CAL.for_patch_size(8.0).curves["one_axis"].phi_max < 0.313
     with pytest.raises(ShrinkfoldError, match="dual_axis calibration range"):
         CAL.pattern_for(_patch("dual_axis", 0.2))
+    # just past the end, the phi is shown with the digits that tell it from the end
+    top = CAL.curves["one_axis"].phi_max
+    with pytest.raises(ShrinkfoldError, match=r"phi 0\.3130001 is beyond .* 0\.044-0\.313 "):
+        CAL.pattern_for(_patch("one_axis", top + 1e-7))
 
 
 def test_patterns_side_and_none_rules() -> None:

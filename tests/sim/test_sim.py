@@ -69,6 +69,12 @@ def test_element_larger_than_the_smallest_bar_is_refused() -> None:
         build_mesh(layout_from_codes(coupon(0.5)), 0.75)
 
 
+def test_an_element_coarser_than_the_film_is_refused() -> None:
+    bare = Codes(6.0, (Patch(0, 0, (3.0, 3.0), "flat"),))  # no resin: no bar to name
+    with pytest.raises(ShrinkfoldError, match=r"element edge 50 mm is too coarse for the 6 x 6"):
+        build_mesh(layout_from_codes(bare), 50.0)
+
+
 def test_a_mesh_too_large_for_memory_is_refused_with_a_coarser_edge() -> None:
     big = Codes(
         10.0,
