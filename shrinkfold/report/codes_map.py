@@ -150,7 +150,7 @@ def scene(
         square = ((cx - h, cy - h), (cx + h, cy - h), (cx + h, cy + h), (cx - h, cy + h))
         items.append(Poly(square, None, GRID, 0.015 * L))
         items += _symbol(p, L)
-    x0, y0, x1, y1 = layout.bounds()
+    x0, y0, x1, y1 = _drawn_bounds(codes, layout)
     x0, y0, x1, y1 = (
         x0 - MARGIN_MM,
         y0 - MARGIN_MM - LEGEND_MM,
@@ -165,12 +165,27 @@ def scene(
     items.append(Text((x0 + 33.5, ly + 1.0), "down (resin on top)", 2.2, INK))
     items += _arrow((x0 + 60, ly), (x0 + 64, ly), FLAT, 0.3, True)
     items.append(Text((x0 + 65.5, ly + 1.0), "flat", 2.2, INK))
+    swatches = [(BOTTOM, "bottom resin"), (TOP, "top resin")]
     if clamped:
-        cy = ly + 4.0
-        box = ((x0 + 1, cy - 1), (x0 + 3, cy - 1), (x0 + 3, cy + 1), (x0 + 1, cy + 1))
-        items.append(Poly(box, CLAMP))
-        items.append(Text((x0 + 3.5, cy + 1.0), "clamp (resin on both sides)", 2.2, INK))
-    return items, (x0, y0, max(x1, x0 + 75.0), y1)
+        swatches.append((CLAMP, "clamp (resin on both sides)"))
+    cy = ly + 4.0
+    for k, (color, label) in enumerate(swatches):
+        left = x0 + 1 + 25 * k
+        box = ((left, cy - 1), (left + 2, cy - 1), (left + 2, cy + 1), (left, cy + 1))
+        items.append(Poly(box, color))
+        items.append(Text((left + 2.5, cy + 1.0), label, 2.2, INK))
+    return items, (x0, y0, max(x1, x0 + 25.0 * len(swatches) + 10.0, x0 + 75.0), y1)
+
+
+def _drawn_bounds(codes: Codes, layout: Layout) -> tuple[float, float, float, float]:
+    """(x0, y0, x1, y1) mm holding the film and every patch square: a clipped patch's square
+    reaches past the film's outline."""
+    x0, y0, x1, y1 = layout.bounds()
+    h = codes.patch_size_mm / 2
+    for p in codes.patches:
+        cx, cy = p.center_mm
+        x0, y0, x1, y1 = min(x0, cx - h), min(y0, cy - h), max(x1, cx + h), max(y1, cy + h)
+    return x0, y0, x1, y1
 
 
 def render_svg(items: list[Item], bounds: tuple[float, float, float, float]) -> str:
