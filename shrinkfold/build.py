@@ -41,6 +41,7 @@ from shrinkfold.layout import (
     layout_from_codes,
     phase_lines,
     place_on_film,
+    with_outline_clipping,
     write_layout,
 )
 
@@ -121,7 +122,8 @@ def load_source(source: Path, options: BuildOptions) -> tuple[str, Codes]:
         else:
             design = run_design_script(source, assignments)
         # The same validation as a codes file, so a design cannot build what a file could not.
-        return design.name, parse_codes(codes_to_json(design.codes()), f"{source} (its codes)")
+        codes = parse_codes(codes_to_json(design.codes()), f"{source} (its codes)")
+        return design.name, with_outline_clipping(codes, f"{source} (its codes)")
     if suffix == ".json":
         if options.assignments:
             raise ShrinkfoldError(f"--set: {source} is a codes file, it has no parameters")
@@ -131,7 +133,7 @@ def load_source(source: Path, options: BuildOptions) -> tuple[str, Codes]:
                 f"--patch-size {options.patch_size_mm:g}: {source} is laid out on "
                 f"{codes.patch_size_mm:g} mm patches; a codes file's grid cannot be resized"
             )
-        return source.stem, codes
+        return source.stem, with_outline_clipping(codes, str(source))
     if suffix in SURFACE_SUFFIXES:
         if options.assignments:
             raise ShrinkfoldError(f"--set: {source} is a surface file, it has no parameters")

@@ -19,7 +19,7 @@ import manifold3d as mf
 from shrinkfold.calibration import Calibration, CurveType
 from shrinkfold.codes import Codes, Patch
 from shrinkfold.errors import ShrinkfoldError, atomic_write_text, where_patch
-from shrinkfold.layout import Layout, ResinRegion, cross_section, field_overshoot
+from shrinkfold.layout import Layout, ResinRegion, cross_section, field_overshoot, resin_off_film
 from shrinkfold.masks.profile import larger_field_hint
 from shrinkfold.rules import AREA_EPS_MM2, FEATURE_PROBE_MM, MIN_FEATURE_MM
 
@@ -59,20 +59,12 @@ def _region_cs(region: ResinRegion) -> mf.CrossSection:
 
 def check_resin_inside(layout: Layout) -> list[Check]:
     """Every resin region lies on the film."""
-    film = cross_section(layout.pieces)
-    bad = []
-    for side, regions in layout.resin.items():
-        for region in regions:
-            outside = (_region_cs(region) - film).area()
-            if outside > AREA_EPS_MM2:
-                bad.append(
-                    Check(
-                        "resin_inside_film",
-                        False,
-                        f"{outside:.3f} mm^2 of {side} resin lies off the film",
-                        region.patch,
-                    )
-                )
+    bad = [
+        Check(
+            "resin_inside_film", False, f"{outside:.3f} mm^2 of {side} resin lies off the film", key
+        )
+        for side, key, outside in resin_off_film(layout)
+    ]
     return bad or [Check("resin_inside_film", True, "all resin lies on the film")]
 
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import math
+import warnings
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -31,7 +32,7 @@ from shrinkfold.codes import (
     dots_per_row,
     with_clamp,
 )
-from shrinkfold.errors import ShrinkfoldError, atomic_write_text
+from shrinkfold.errors import ShrinkfoldError, ShrinkfoldWarning, atomic_write_text
 from shrinkfold.rules import (
     AREA_EPS_MM2,
     FEATURE_PROBE_MM,
@@ -680,6 +681,34 @@ def clipped_flags(codes: Codes) -> dict[tuple[int, int], bool]:
     return {key: area < L * L - AREA_EPS_MM2 for key, area in film_areas(codes).items()}
 
 
+def with_outline_clipping(codes: Codes, source: str) -> Codes:
+    """``codes`` with every patch's ``clipped`` flag as the outline makes it, and one warning
+    where a flag as written said otherwise: the flag picks the patches whose fold is read and
+    how their pattern is placed, so a wrong one gives wrong metrics, never an error. Without
+    an outline the film is the union of the squares, and no patch is clipped."""
+    areas = film_areas(codes)
+    L = codes.patch_size_mm
+    wrong = [p for p in codes.patches if p.clipped != (areas[p.key] < L * L - AREA_EPS_MM2)]
+    if not wrong:
+        return codes
+    shown = ", ".join(
+        f"({p.row}, {p.col}) says {str(p.clipped).lower()}, "
+        f"{100 * areas[p.key] / (L * L):.0f} % of its square is film"
+        for p in wrong[:3]
+    )
+    more = f" and {len(wrong) - 3} more" if len(wrong) > 3 else ""
+    warnings.warn(
+        f"{source}: 'clipped' disagrees with the outline at patch {shown}{more}: "
+        f"taken from the outline",
+        ShrinkfoldWarning,
+        stacklevel=2,
+    )
+    flags = {p.key: not p.clipped for p in wrong}
+    return codes.with_patches(
+        replace(p, clipped=flags.get(p.key, p.clipped)) for p in codes.patches
+    )
+
+
 # ----------------------------------------------------------------------------------------------
 # layout.json
 
@@ -721,24 +750,44 @@ def layout_from_json(doc: dict[str, Any], source: str = "layout.json") -> Layout
         if doc.get("version") != LAYOUT_VERSION:
             raise ShrinkfoldError(f"{source}: layout version {doc.get('version')!r} not supported")
 
-        def poly(obj: dict[str, Any]) -> Polygon:
+        def ring(value: Any, where: str) -> Array2:
+            try:
+                points = np.asarray(value, dtype=np.float64)
+            except (TypeError, ValueError):
+                raise ShrinkfoldError(
+                    f"{source}: {where}: a point is not two numbers ({json.dumps(value)[:60]})"
+                ) from None
+            if points.ndim != 2 or points.shape[1] != 2 or len(points) < 3:
+                raise ShrinkfoldError(f"{source}: {where}: a ring needs 3 or more [x, y] points")
+            if not np.all(np.isfinite(points)):
+                raise ShrinkfoldError(f"{source}: {where}: a point is not finite")
+            return points
+
+        def poly(obj: dict[str, Any], where: str) -> Polygon:
+            holes = obj.get("holes", [])
             return Polygon(
-                np.asarray(obj["outer"], dtype=np.float64),
-                tuple(np.asarray(h, dtype=np.float64) for h in obj.get("holes", [])),
+                ring(obj["outer"], f"{where}.outer"),
+                tuple(ring(h, f"{where}.holes[{k}]") for k, h in enumerate(holes)),
             )
 
         resin: dict[str, tuple[ResinRegion, ...]] = {}
         for side in ("top", "bottom"):
             grouped: dict[tuple[int, int], list[Polygon]] = {}
-            for item in doc["resin"][side]:
+            for i, item in enumerate(doc["resin"][side]):
                 grouped.setdefault((int(item["patch"][0]), int(item["patch"][1])), []).append(
-                    poly(item)
+                    poly(item, f"resin.{side}[{i}]")
                 )
             resin[side] = tuple(ResinRegion(k, tuple(v)) for k, v in grouped.items())
+        z = {k: (float(v[0]), float(v[1])) for k, v in doc["z"].items()}
+        for name, (low, high) in z.items():
+            if not (math.isfinite(low) and math.isfinite(high) and high > low):
+                raise ShrinkfoldError(
+                    f"{source}: z.{name} [{low:g}, {high:g}]: its top must lie above its bottom"
+                )
         return Layout(
-            pieces=tuple(poly(p) for p in doc["pieces"]),
+            pieces=tuple(poly(p, f"pieces[{i}]") for i, p in enumerate(doc["pieces"])),
             resin=resin,
-            z={k: (float(v[0]), float(v[1])) for k, v in doc["z"].items()},
+            z=z,
             patch_size_mm=float(doc["patch_size_mm"]),
             origin=(float(doc["origin"][0]), float(doc["origin"][1])),
             registration=tuple(
@@ -754,9 +803,33 @@ def write_layout(layout: Layout, path: Path) -> None:
     atomic_write_text(path, json.dumps(layout_to_json(layout), indent=1) + "\n")
 
 
+def resin_off_film(layout: Layout) -> list[tuple[str, tuple[int, int], float]]:
+    """(side, patch, mm^2) of every resin region with more than a rounding's area off the film."""
+    film = cross_section(layout.pieces)
+    out = []
+    for side, regions in layout.resin.items():
+        for region in regions:
+            outside = (cross_section(region.polygons) - film).area()
+            if outside > AREA_EPS_MM2:
+                out.append((side, region.patch, float(outside)))
+    return out
+
+
 def read_layout(path: Path) -> Layout:
+    """A build folder's ``layout.json``, refused where its resin lies off its film (a layout a
+    build wrote never has that: it is one edited by hand, which no later stage should print
+    or fold)."""
     try:
         doc = json.loads(Path(path).read_text(encoding="utf-8"))
     except (OSError, json.JSONDecodeError) as exc:
         raise ShrinkfoldError(f"{path}: cannot read layout: {exc}") from None
-    return layout_from_json(doc, str(path))
+    layout = layout_from_json(doc, str(path))
+    off = resin_off_film(layout)
+    if off:
+        side, (row, col), area = off[0]
+        more = f" (and {len(off) - 1} more regions)" if len(off) > 1 else ""
+        raise ShrinkfoldError(
+            f"{path}: {area:.3f} mm^2 of patch ({row}, {col})'s {side} resin lies off the "
+            f"film{more}: rebuild the folder with shrinkfold build"
+        )
+    return layout

@@ -249,6 +249,9 @@ def test_set_is_checked_against_the_signature(cli) -> None:  # type: ignore[no-u
         cli("build", COUPONS, "--set", "samples=some"), "must be one of all, one_axis, dual_axis"
     )
     assert_one_line_error(cli("build", COUPONS, "--set", "per_row"), "expected NAME=VALUE")
+    assert_one_line_error(  # not the nan the design's arithmetic would make of it
+        cli("build", COUPONS, "--set", "axis_deg=inf"), "--set axis_deg=inf: must be a finite"
+    )
 
 
 def test_set_changes_the_design(cli, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
@@ -346,6 +349,30 @@ def test_a_misspelt_codes_field_is_one_warning_line(cli, tmp_path: Path) -> None
         f"shrinkfold: warning: {src}: unknown fields ignored: patch (0, 0) 'axis_degs' (misspelt?)"
     ], run.stderr
     assert "Warning" not in run.stderr  # shrinkfold's line, not Python's warnings format
+
+
+def test_a_clipped_flag_the_outline_contradicts_is_taken_from_it(cli, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    # the triangle keeps a quarter of patch (0, 0) and half of (0, 1), which say "not clipped"
+    doc = codes_doc(outline=[{"outer": [[0, 0], [20, 0], [20, 10]]}])
+    for patch in doc["patches"]:
+        patch["clipped"] = False
+    src = write_json(tmp_path / "tri.json", doc)
+    run = cli("codes", src, "-o", tmp_path / "c.json")
+    assert run.returncode == 0, run.stderr
+    warned = [ln for ln in run.stderr.splitlines() if ln.startswith("shrinkfold: warning:")]
+    assert warned == [
+        f"shrinkfold: warning: {src}: 'clipped' disagrees with the outline at patch (0, 0) says "
+        f"false, 25 % of its square is film, (0, 1) says false, 75 % of its square is film: "
+        f"taken from the outline"
+    ], run.stderr
+    written = json.loads((tmp_path / "c.json").read_text())["patches"]
+    assert [p["clipped"] for p in written] == [True, True]
+    doc["outline"] = None  # no outline: the union of the squares, nothing clipped
+    doc["patches"][0]["clipped"] = True
+    run = cli("codes", write_json(tmp_path / "squares.json", doc), "-o", tmp_path / "s.json")
+    assert run.returncode == 0, run.stderr
+    assert "at patch (0, 0) says true, 100 % of its square is film: taken" in run.stderr
+    assert not json.loads((tmp_path / "s.json").read_text())["patches"][0]["clipped"]
 
 
 def test_element_edge_is_checked_before_any_stage(cli, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]

@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+import json
 import math
+from collections.abc import Callable
 from dataclasses import replace
+from pathlib import Path
+from typing import Any
 
 import manifold3d as mf
 import numpy as np
@@ -14,12 +18,14 @@ from hypothesis import strategies as st
 from shrinkfold.calibration import assign_patterns, load_calibration
 from shrinkfold.checks import check_feature_geometry
 from shrinkfold.codes import Codes, Patch, Pattern, Piece, dots_per_row, validate_pattern
+from shrinkfold.errors import ShrinkfoldError
 from shrinkfold.layout import (
     cross_section,
     layout_from_codes,
     layout_from_json,
     layout_to_json,
     patch_pattern,
+    read_layout,
     ring_area,
 )
 from shrinkfold.rules import FEATURE_PROBE_MM
@@ -146,6 +152,57 @@ def test_grid_without_outline_is_the_union_of_squares_and_orientation_picks_the_
     assert [r.patch for r in layout.resin["bottom"]] == [(0, 0)]
     assert [r.patch for r in layout.resin["top"]] == [(0, 1)]
     assert layout.z == {"film": (0.0, 0.3), "top": (0.3, 0.4), "bottom": (-0.1, 0.0)}
+
+
+def _edited_layout(tmp_path: Path, edit: Callable[[dict[str, Any]], None]) -> Path:
+    codes = Codes(
+        10.0,
+        (
+            Patch(0, 0, (5, 5), "one_axis", 90.0, 0.24, "up"),
+            Patch(0, 1, (15, 5), "one_axis", 90.0, 0.24, "up"),
+        ),
+    )
+    doc = layout_to_json(layout_from_codes(assign_patterns(codes, load_calibration())))
+    edit(doc)
+    path = tmp_path / "layout.json"
+    path.write_text(json.dumps(doc))
+    return path
+
+
+def _shift_first_bottom_polygon(doc: dict[str, Any]) -> None:
+    item = doc["resin"]["bottom"][0]
+    item["outer"] = [[x - 15.0, y] for x, y in item["outer"]]
+
+
+@pytest.mark.parametrize(
+    ("edit", "needle"),
+    [
+        (
+            _shift_first_bottom_polygon,
+            r"of patch \(0, 0\)'s bottom resin lies off the film: rebuild the folder",
+        ),
+        (
+            lambda doc: doc["z"].__setitem__("film", [0.0, -0.3]),
+            r"z\.film \[0, -0\.3\]: its top must lie above its bottom",
+        ),
+        (
+            lambda doc: doc["pieces"][0]["outer"].__setitem__(1, [1.0, "x"]),
+            r"pieces\[0\]\.outer: a point is not two numbers",
+        ),
+        (
+            lambda doc: doc["resin"]["bottom"][1].__setitem__("outer", [[0, 0], [1, 1]]),
+            r"resin\.bottom\[1\]\.outer: a ring needs 3 or more",
+        ),
+    ],
+)
+def test_a_hand_edited_layout_is_refused_naming_what_and_where(
+    tmp_path: Path, edit: Callable[[dict[str, Any]], None], needle: str
+) -> None:
+    path = _edited_layout(tmp_path, edit)
+    with pytest.raises(ShrinkfoldError, match=needle) as caught:
+        read_layout(path)
+    assert str(caught.value).startswith(f"{path}: ")
+    read_layout(_edited_layout(tmp_path, lambda doc: None))  # the unedited one reads
 
 
 def test_layout_json_round_trip() -> None:
