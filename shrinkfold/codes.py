@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any, Final, Literal, cast, get_args
 
 from shrinkfold.errors import ShrinkfoldError, atomic_write_text, warn_unknown, where_patch
+from shrinkfold.rings import ring_crossing
 from shrinkfold.rules import FLAT_PHI, GRID_TOL_MM, MIN_FEATURE_MM, PATTERN_CLEARANCE_MM
 
 CODES_VERSION: Final = 1
@@ -469,6 +470,14 @@ PATTERN_FIELDS: Final = (
 )
 
 
+#: Pattern fields that belong to another kind, per kind: (field, the kind it belongs to).
+FOREIGN_PATTERN_FIELDS: Final[dict[str, dict[str, str]]] = {
+    "bars": {"arm_length_mm": "cross"},
+    "cross": {"length_mm": "bars"},
+    "dots": {"length_mm": "bars", "arm_length_mm": "cross"},
+}
+
+
 class _Reader:
     """Validates one decoded JSON document; every failure names ``source``, the patch and field."""
 
@@ -555,6 +564,14 @@ class _Reader:
             if not ok:
                 raise self.fail(where, f"point {i} must be [x, y] finite numbers, got {pt!r}")
             points.append((float(pt[0]), float(pt[1])))
+        crossing = ring_crossing(points)
+        if crossing is not None:
+            i, j = crossing
+            raise self.fail(
+                where,
+                f"the ring crosses itself: its edge from point {i} to {(i + 1) % len(points)} "
+                f"crosses the one from point {j} to {(j + 1) % len(points)}",
+            )
         return tuple(points)
 
     # -- sections --------------------------------------------------------------------------
@@ -709,6 +726,11 @@ class _Reader:
             raise self.fail(w, "field 'params' must be an object")
         if kind == "none":
             return Pattern(params=params)
+        for key, owner in FOREIGN_PATTERN_FIELDS.get(kind, {}).items():
+            if obj.get(key) is not None:  # known, so not warned: it would be dropped unseen
+                raise self.fail(
+                    w, f"field '{key}' belongs to '{owner}' patterns, not to a '{kind}' pattern"
+                )
         side = cast(Side, self.choice(obj, "side", w, SIDES))
         width = self.number(obj, "bar_width_mm", w, positive=True)
         if kind == "bars":

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import importlib.util
 import inspect
+import math
 import sys
 import traceback
 import typing
@@ -190,6 +191,8 @@ def convert_value(param: Parameter, text: str) -> Any:
         return int(text)
     if ann is float:
         value = float(text)
+        if not math.isfinite(value):
+            raise ValueError(f"must be a finite number, not {value}")  # a length or an angle
         return value
     if ann is str:
         return text

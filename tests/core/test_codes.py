@@ -74,6 +74,19 @@ def test_valid_document_reads_and_validates_against_schema() -> None:
             ),
             "a cross has no field 'count'",
         ),
+        (
+            lambda d: d["patches"][0].update(
+                pattern={"kind": "bars", "side": "bottom", "bar_width_mm": 1.0, "arm_length_mm": 5}
+            ),
+            "patch (0, 0) pattern: field 'arm_length_mm' belongs to 'cross' patterns, not to a "
+            "'bars' pattern",
+        ),
+        (
+            lambda d: d["patches"][1].update(
+                pattern={"kind": "cross", "side": "top", "bar_width_mm": 1.0, "length_mm": 5}
+            ),
+            "field 'length_mm' belongs to 'bars' patterns, not to a 'cross' pattern",
+        ),
         (lambda d: d["patches"][0].pop("phi"), "field 'phi' is missing"),
         (lambda d: d["patches"][0].update(row=True), "'row' must be an integer"),
         (lambda d: d.update(patches={}), "'patches' must be a list"),
