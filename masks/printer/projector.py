@@ -10,9 +10,13 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
+import sys
+import tempfile
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -76,6 +80,37 @@ class RecordProjector:
         self._log.close()
 
 
+class _Chatter:
+    """What SDL wrote to the process's stderr while it probed its video drivers."""
+
+    def __init__(self) -> None:
+        self.text = ""
+
+    def forward(self) -> None:
+        if self.text:
+            sys.stderr.write(self.text)
+            sys.stderr.flush()
+
+
+@contextlib.contextmanager
+def _sdl_chatter() -> Iterator[_Chatter]:
+    """Hold file descriptor 2 while SDL probes its drivers: on a machine without a display it
+    writes its own lines there (a Wayland probe's "XDG_RUNTIME_DIR is invalid or not set"),
+    which would stand before the one error line this projector then gives."""
+    chatter = _Chatter()
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with tempfile.TemporaryFile() as held:
+        os.dup2(held.fileno(), 2)
+        try:
+            yield chatter
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            held.seek(0)
+            chatter.text = held.read().decode("utf-8", "replace")
+
+
 class WindowProjector:
     """A full-screen pygame window; the mask must match the display's size."""
 
@@ -85,8 +120,11 @@ class WindowProjector:
         import pygame
 
         self._pg = pygame
-        pygame.display.init()
+        with _sdl_chatter() as chatter:
+            pygame.display.init()
         driver = pygame.display.get_driver()
+        if driver not in ("offscreen", "dummy") or driver == chosen:
+            chatter.forward()  # a display: what SDL said about it may matter
         if driver in ("offscreen", "dummy") and driver != chosen:
             # where SDL finds no display it falls back to a driver that shows nothing: the job
             # would be "exposed" into it

@@ -383,12 +383,13 @@ def test_window_projector_headless(fast_job: Path, tmp_path: Path, boards: list[
     assert res.returncode == 1 and "no such display" in res.stderr
     # no display and no driver asked for: SDL picks "offscreen" and would expose into nothing
     cmd[cmd.index("--projector") + 1] = "window:0"
-    bare = {k: v for k, v in os.environ.items() if k not in ("SDL_VIDEODRIVER", "DISPLAY")}
-    bare.pop("WAYLAND_DISPLAY", None)
+    gone = ("SDL_VIDEODRIVER", "DISPLAY", "WAYLAND_DISPLAY", "XDG_RUNTIME_DIR")
+    bare = {k: v for k, v in os.environ.items() if k not in gone}
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=120, env=bare)
     assert res.returncode == 1, res.stderr
-    last = res.stderr.strip().splitlines()[-1]
-    assert "SDL found no display, only its 'offscreen' driver" in last, res.stderr
+    # one line: SDL's own complaint about XDG_RUNTIME_DIR is held back
+    (line,) = res.stderr.strip().splitlines()
+    assert "SDL found no display, only its 'offscreen' driver" in line, res.stderr
 
 
 @pytest.mark.parametrize(
