@@ -34,3 +34,8 @@ GRID_TOL_MM: Final = 1e-6
 
 #: Areas below this count as empty (mm^2).
 AREA_EPS_MM2: Final = 1e-6
+
+#: A patch the outline clips is still measured (metrics.json's ``patches``) when film covers at
+#: least this share of its square: the caliper reads what film there is, and a cylinder whose
+#: every patch loses a sliver to its outline would otherwise list none.
+MEASURED_FILM_SHARE: Final = 0.9

@@ -54,6 +54,7 @@ from shrinkfold.profile_data import (
     linear_profile,
     shrink_profile,
 )
+from shrinkfold.rules import MEASURED_FILM_SHARE
 
 if TYPE_CHECKING:  # metrics imports this module (align_rigid)
     from shrinkfold.sim.metrics import Distance
@@ -340,12 +341,6 @@ def part_arc(mesh: HexMesh, positions: Array, codes: Codes, patch: Patch) -> flo
     )
 
 
-#: A patch the outline clips is still measured (metrics.json's ``patches``) when film covers at
-#: least this share of its square: the caliper reads what film there is, and a cylinder whose
-#: every patch loses a sliver to its outline would otherwise list none.
-MEASURED_FILM_SHARE = 0.9
-
-
 def patch_metrics(
     codes: Codes, fold: Fold, clamp: ClampCurve | None = None
 ) -> list[dict[str, Any]]:
@@ -507,8 +502,9 @@ def error_map_png(dist: Distance, tris: NDArray[np.int64], title: str) -> bytes:
 
 
 def target_metrics(folder: Path, fold: Fold, target: Path, title: str) -> dict[str, Any]:
-    """Hausdorff figures against the target and ``error_map.png``."""
+    """Hausdorff figures against the target, ``error_map.png`` and ``sections.png``."""
     from shrinkfold.sim.metrics import fold_distance
+    from shrinkfold.sim.sections import sections_png
 
     from shrinkfold.surface.loaders import ply
 
@@ -517,6 +513,7 @@ def target_metrics(folder: Path, fold: Fold, target: Path, title: str) -> dict[s
     used, mid_tris = mid_surface(fold.mesh)
     dist = fold_distance(fold.positions[used], mid_tris, tV, tF)
     atomic_write_bytes(folder / "error_map.png", error_map_png(dist, mid_tris, title))
+    atomic_write_bytes(folder / "sections.png", sections_png(dist.aligned, mid_tris, tV, tF, title))
     return {
         "hausdorff_mm": hausdorff_json(dist),
         "alignment_rms_mm": round(dist.alignment_rms_mm, 4),

@@ -3,9 +3,9 @@
 The page reads only the files the build already wrote (CONTRACT build folder) and embeds every
 picture as a ``data:`` URI, so it can be mailed or archived alone. Sections (each an ``<section>``
 with an ``id``): ``summary``, ``codes`` (codes map), ``fold`` (fold.gif, error_map.png,
-distortion.png), ``patches`` (per-patch phi designed vs predicted), ``masks`` (thumbnails of every
-layer), ``checks`` (check.json) and ``settings`` (film, calibration, printer job, versions). A
-stage that was skipped is said so in its section, never silently left out.
+sections.png, distortion.png), ``patches`` (per-patch phi designed vs predicted), ``masks``
+(thumbnails of every layer), ``checks`` (check.json) and ``settings`` (film, calibration, printer
+job, versions). A stage that was skipped is said so in its section, never silently left out.
 
 Numpy and Pillow only; no scripts, no external resources (no network when the page opens).
 """
@@ -25,6 +25,7 @@ from PIL import Image
 
 from shrinkfold.checks import Check, replace_checks
 from shrinkfold.errors import atomic_write_text
+from shrinkfold.rules import MEASURED_FILM_SHARE
 
 #: Largest edge of a mask thumbnail, px.
 THUMB_PX: Final = 220
@@ -172,6 +173,8 @@ def _patch_rows(codes: dict[str, Any], metrics: dict[str, Any] | None) -> tuple[
         caliper, arc = (pred or {}).get("phi_predicted"), (pred or {}).get("phi_arc")
         if caliper is not None:
             phi_pred = f"{caliper:.3f}"
+        elif metrics is not None and pred is None and p.get("clipped") and p["type"] != "flat":
+            phi_pred = "— (clipped)"
         if arc is not None:
             phi_arc = f"{arc:.3f}"
         # Δφ against the reading the lookup gave the pattern's phi in: the arc the patch bends
@@ -210,7 +213,9 @@ def _patch_rows(codes: dict[str, Any], metrics: dict[str, Any] | None) -> tuple[
         "<p>φ is what a caliper reads on the folded patch (depth over chord). A one-axis "
         "pattern of the synthesized families is chosen by the arc it bends in a part, and a "
         "bend gathered under one bar reads deeper on the caliper than the same turning spread "
-        "evenly: for those patches Δφ is taken against the arc.</p>"
+        "evenly: for those patches Δφ is taken against the arc. A patch the outline clips to "
+        f"less than {100 * MEASURED_FILM_SHARE:.0f} % film is not read: too little of it is "
+        "there for a caliper, and its bend is its neighbours' as much as its own.</p>"
     )
     return explain + _table(head, rows, classes), off
 
@@ -341,6 +346,7 @@ def report_html(folder: Path, name: str) -> str:
         for file, caption in (
             ("fold.gif", "predicted fold over the heating ramp"),
             ("error_map.png", "folded shape coloured by distance to the target"),
+            ("sections.png", "fold against target: two sections through the target's centre"),
             ("distortion.png", "flattening distortion"),
         )
     )

@@ -53,3 +53,17 @@ def test_the_difference_is_taken_against_the_arc_where_there_is_one() -> None:
         ("0.145", f"{0.145 - off:.3f}", f"-{off:.3f}"),
     ]
     assert marked == [False, True, True]
+
+
+def test_a_clipped_patch_without_a_reading_says_why() -> None:
+    codes = _codes(0.145, 0.240)
+    codes["patches"][1]["clipped"] = True  # under 90 % film: metrics lists no reading for it
+    metrics = {"patches": [{"row": 0, "col": 0, "phi_design": 0.145, "phi_predicted": 0.150}]}
+    table, _ = _patch_rows(codes, metrics)
+    rows = [re.findall(r"<td>(.*?)</td>", row) for row in table.split("<tr")[2:]]
+    head = re.findall(r"<th>(.*?)</th>", table)
+    caliper = head.index("φ predicted (caliper)")
+    assert [r[caliper] for r in rows] == ["0.150", "— (clipped)"]
+    assert "less than 90 % film is not read" in table
+    unsimulated, _ = _patch_rows(codes, None)  # no fold at all: no reason to give per patch
+    assert "(clipped)" not in unsimulated

@@ -122,10 +122,11 @@ def test_clipped_patches_are_measured_where_film_covers_most_of_them() -> None:
     least MEASURED_FILM_SHARE of its square; a mostly empty one is not."""
     from shrinkfold.sim.mesh import build_mesh
     from shrinkfold.sim.solver import SolveResult, State
-    from shrinkfold.sim.stage import MEASURED_FILM_SHARE, Fold, patch_metrics
+    from shrinkfold.sim.stage import Fold, patch_metrics
 
     from shrinkfold.codes import Codes, FilmSettings, Patch, Pattern, Piece
     from shrinkfold.layout import layout_from_codes
+    from shrinkfold.rules import MEASURED_FILM_SHARE
 
     # three patches in a row; the outline takes 0.5 mm off the first and 6 mm off the third,
     # across the caliper's chord (axis 90 degrees: the chord runs along x)
