@@ -3,7 +3,10 @@
 A summary is what a person would check by hand, rounded so that it is stable across machines:
 the STEP's named bodies with their volumes and bounding boxes (read back from the STEP itself),
 patch counts per type and pattern kind, resin areas per side, and the check status. STEP bytes are
-never compared. Later stages add their figures (mask pixel counts, Hausdorff) when they exist.
+never compared. The mask stage adds its pixel counts. The fold simulation is not part of it: it
+would make ``make regen`` take many minutes, and the fold's figures are held by the simulator's
+own tests instead (tests/sim: Table 2 within its targets on ``designs/coupons.py``, the
+Hausdorff figures against Metro's), which fail where a change moves them.
 """
 
 from __future__ import annotations

@@ -160,11 +160,11 @@ def scene(
     items.append(Text((x0 + 1.0, y1 - 4.0), title, 3.0, INK))
     ly = y0 + 3.0
     items += _arrow((x0 + 2, ly - 1.5), (x0 + 2, ly + 1.5), UP, 0.3)
-    items.append(Text((x0 + 3.5, ly + 1.0), "up (resin on bottom)", 2.2, INK))
+    items.append(Text((x0 + 3.5, ly - 0.75), "up (resin on bottom)", 2.2, INK))
     items += _arrow((x0 + 32, ly + 1.5), (x0 + 32, ly - 1.5), DOWN, 0.3)
-    items.append(Text((x0 + 33.5, ly + 1.0), "down (resin on top)", 2.2, INK))
+    items.append(Text((x0 + 33.5, ly - 0.75), "down (resin on top)", 2.2, INK))
     items += _arrow((x0 + 60, ly), (x0 + 64, ly), FLAT, 0.3, True)
-    items.append(Text((x0 + 65.5, ly + 1.0), "flat", 2.2, INK))
+    items.append(Text((x0 + 65.5, ly - 0.75), "flat", 2.2, INK))
     swatches = [(BOTTOM, "bottom resin"), (TOP, "top resin")]
     if clamped:
         swatches.append((CLAMP, "clamp (resin on both sides)"))
@@ -173,7 +173,7 @@ def scene(
         left = x0 + 1 + 25 * k
         box = ((left, cy - 1), (left + 2, cy - 1), (left + 2, cy + 1), (left, cy + 1))
         items.append(Poly(box, color))
-        items.append(Text((left + 2.5, cy + 1.0), label, 2.2, INK))
+        items.append(Text((left + 2.5, cy - 0.75), label, 2.2, INK))  # baseline: centred
     return items, (x0, y0, max(x1, x0 + 25.0 * len(swatches) + 10.0, x0 + 75.0), y1)
 
 

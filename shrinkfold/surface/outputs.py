@@ -51,6 +51,10 @@ def _color(t: NDArray[np.float64]) -> NDArray[np.uint8]:
     return np.asarray(np.where(t < 0.5, lo, hi), dtype=np.uint8)
 
 
+#: What the colour of ``distortion.png`` measures (the flattening's ``stretch``).
+STRETCH_LABEL = "stretch: each triangle's largest length change, flat against target"
+
+
 def distortion_png(m: SurfaceMap, title: str) -> bytes:
     """The cut film with every triangle coloured by its flattening stretch, the patch grid and a
     colour scale (0 to the larger of the worst stretch and 2 %)."""
@@ -63,7 +67,7 @@ def distortion_png(m: SurfaceMap, title: str) -> bytes:
     top = max(float(stretch.max()), 0.02)
     lo, hi = uv.min(axis=0) - 3.0, uv.max(axis=0) + 3.0
     scale = max(PX_PER_MM, MIN_WIDTH_PX / float(hi[0] - lo[0]))
-    legend = 70
+    legend = 88
     W, H = int((hi[0] - lo[0]) * scale), int((hi[1] - lo[1]) * scale) + legend
 
     def px(p: NDArray[np.float64]) -> list[tuple[float, float]]:
@@ -89,14 +93,16 @@ def distortion_png(m: SurfaceMap, title: str) -> bytes:
     for piece in m.codes.outline or ():
         ring = px(np.asarray(piece.outer))
         draw.line([*ring, ring[0]], fill=(0, 0, 0), width=2)
-    y0 = H - legend + 10
+    font = _font(14)
+    y0 = H - legend + 4
+    draw.text((20, y0), STRETCH_LABEL, fill=(0, 0, 0), font=_font(12))
+    y0 += 18
     bar_w = min(W - 40, 400)
     ramp = _color(np.linspace(0.0, 1.0, bar_w))
     for i, col in enumerate(ramp):
         draw.line([(20 + i, y0), (20 + i, y0 + 14)], fill=tuple(int(c) for c in col))
-    font = _font(14)
     draw.text((20, y0 + 18), "0 %", fill=(0, 0, 0), font=font)
-    draw.text((20 + bar_w - 50, y0 + 18), f"{100 * top:.1f} %", fill=(0, 0, 0), font=font)
+    draw.text((20 + bar_w, y0 + 18), f"{100 * top:.1f} %", fill=(0, 0, 0), font=font, anchor="ra")
     draw.text((20, 6), title, fill=(0, 0, 0), font=font)
     draw.text((20, y0 + 36), m.flat.distortion.describe(), fill=(0, 0, 0), font=_font(11))
     buf = io.BytesIO()
