@@ -198,7 +198,30 @@ def render(
         draw.polygon([(sx[i], sy[i]), (sx[j], sy[j]), (sx[m], sy[m])], fill=tuple(rgb[k]))
     if title:
         draw.text((8, 6), title, fill=(20, 20, 30), font=caption_font())
+    draw_scale_bar(draw, size, scale)
     return img
+
+
+def scale_bar_mm(px_per_mm: float, width_px: int) -> float:
+    """The longest 1-2-5 length (mm) whose bar is at most a fifth of the picture's width."""
+    limit = width_px / 5 / px_per_mm
+    power = 10.0 ** math.floor(math.log10(limit))
+    return max(m * power for m in (1.0, 2.0, 5.0) if m * power <= limit)
+
+
+def draw_scale_bar(draw: ImageDraw.ImageDraw, size: tuple[int, int], px_per_mm: float) -> None:
+    """A scale bar at the bottom right (the view is orthographic: it holds for every length
+    parallel to the picture)."""
+    length = scale_bar_mm(px_per_mm, size[0])
+    right, y = size[0] - 14, size[1] - 14
+    left = right - length * px_per_mm
+    ink = (20, 20, 30)
+    draw.line([(left, y), (right, y)], fill=ink, width=2)
+    for x in (left, right):
+        draw.line([(x, y - 4), (x, y + 4)], fill=ink, width=2)
+    draw.text(
+        ((left + right) / 2, y - 6), f"{length:g} mm", fill=ink, font=caption_font(), anchor="md"
+    )
 
 
 def screen_bounds(frames: Sequence[Array]) -> tuple[Array, Array]:

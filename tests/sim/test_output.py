@@ -2,9 +2,20 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
-from PIL import Image
-from shrinkfold.sim.output import CAPTION_PX, caption_font, distance_rgb, draw_colour_bar
+from hypothesis import given
+from hypothesis import strategies as st
+from PIL import Image, ImageDraw
+from shrinkfold.sim.output import (
+    CAPTION_PX,
+    caption_font,
+    distance_rgb,
+    draw_colour_bar,
+    draw_scale_bar,
+    scale_bar_mm,
+)
 
 
 def test_the_colour_bar_runs_blue_to_red_and_is_labelled() -> None:
@@ -27,3 +38,21 @@ def test_captions_are_larger_than_the_bitmap_font() -> None:
     font = caption_font()
     box = font.getbbox("distance to target, blue 0 - red 2.07 mm")
     assert box[3] - box[1] >= 10  # Pillow's bitmap default is about 8 px tall
+
+
+@given(st.floats(0.5, 500.0), st.integers(200, 2000))
+def test_the_scale_bar_is_a_round_length_of_about_a_fifth_of_the_width(
+    px_per_mm: float, width: int
+) -> None:
+    length = scale_bar_mm(px_per_mm, width)
+    mantissa = length / 10 ** math.floor(math.log10(length))
+    assert any(math.isclose(mantissa, m) for m in (1.0, 2.0, 5.0))
+    assert width / 12.5 <= length * px_per_mm <= width / 5 * (1 + 1e-9)
+
+
+def test_the_scale_bar_is_drawn_at_the_bottom_right_as_long_as_it_says() -> None:
+    image = Image.new("RGB", (640, 420), (255, 255, 255))
+    draw_scale_bar(ImageDraw.Draw(image), image.size, 20.0)  # 5 mm: 100 px
+    row = np.asarray(image)[420 - 14].astype(int)
+    dark = np.flatnonzero(row.sum(axis=1) < 200)
+    assert abs(dark.max() - (640 - 14)) <= 1 and abs((dark.max() - dark.min()) - 100) <= 3
