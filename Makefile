@@ -15,7 +15,7 @@ install: $(STAMP)
 demo: $(STAMP)
 	scripts/install_workbench.sh
 	$(BIN)/shrinkfold build $(DEMO) -o $(DEMO_OUT)
-	@echo "demo: outputs in $(DEMO_OUT)/ (report.html, codes.png, flat.step, design.scad, film.stl, resin_*.stl, check.json); FreeCAD workbench: Shrinkfold"
+	@echo "demo: outputs in $(DEMO_OUT)/ (report.html, codes.png, fold.gif, error_map.png, sections.png, metrics.json, flat.step, design.scad, film.stl, resin_*.stl, check.json); FreeCAD workbench: Shrinkfold"
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
