@@ -123,7 +123,7 @@ def load_source(source: Path, options: BuildOptions) -> tuple[str, Codes]:
             design = run_design_script(source, assignments)
         # The same validation as a codes file, so a design cannot build what a file could not.
         codes = parse_codes(codes_to_json(design.codes()), f"{source} (its codes)")
-        return design.name, with_outline_clipping(codes, f"{source} (its codes)")
+        return design.name, with_outline_clipping(codes, f"{source} (its codes)", warn=False)
     if suffix == ".json":
         if options.assignments:
             raise ShrinkfoldError(f"--set: {source} is a codes file, it has no parameters")

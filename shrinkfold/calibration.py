@@ -59,12 +59,12 @@ PATCH_SCALE_RANGE: Final = (0.5, 2.0)
 CURVATURE_ROUNDING: Final = 2e-3
 
 
-def distinct(value: float, limit: float, digits: int = 3) -> str:
-    """``value`` with ``digits`` decimals, or as many more (up to 9) as it takes not to read as
-    ``limit`` at that precision: "phi 0.3130001 is beyond 0.313", not "0.313 is beyond 0.313"."""
+def decimals_apart(value: float, limit: float, digits: int = 3) -> int:
+    """The decimals (``digits`` or more, up to 9) at which ``value`` and ``limit`` read apart:
+    "phi 0.2229 is beyond ... 0.2228", not "0.223 is beyond ... 0.223"."""
     while digits < 9 and f"{value:.{digits}f}" == f"{limit:.{digits}f}":
         digits += 1
-    return f"{value:.{digits}f}"
+    return digits
 
 
 @dataclass(frozen=True)
@@ -292,10 +292,10 @@ class Calibration:
                 if self.patch_size_mm < largest - 1e-9
                 else f"lower the phi: {largest:g} mm is the largest patch it covers"
             )
+            d = decimals_apart(patch.phi, curve.phi_max)
             raise ShrinkfoldError(
-                f"{patch.where}: phi {distinct(patch.phi, curve.phi_max)} is beyond the "
-                f"{patch.type} calibration range "
-                f"{FLAT_PHI:g}-{curve.phi_max:.3f} (calibration '{self.name}' at "
+                f"{patch.where}: phi {patch.phi:.{d}f} is beyond the {patch.type} calibration "
+                f"range {FLAT_PHI:g}-{curve.phi_max:.{d}f} (calibration '{self.name}' at "
                 f"{self.patch_size_mm:g} mm patches); {advice}"
             )
 

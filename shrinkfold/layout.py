@@ -681,20 +681,31 @@ def clipped_flags(codes: Codes) -> dict[tuple[int, int], bool]:
     return {key: area < L * L - AREA_EPS_MM2 for key, area in film_areas(codes).items()}
 
 
-def with_outline_clipping(codes: Codes, source: str) -> Codes:
-    """``codes`` with every patch's ``clipped`` flag as the outline makes it, and one warning
-    where a flag as written said otherwise: the flag picks the patches whose fold is read and
-    how their pattern is placed, so a wrong one gives wrong metrics, never an error. Without
-    an outline the film is the union of the squares, and no patch is clipped."""
+def with_outline_clipping(codes: Codes, source: str, warn: bool = True) -> Codes:
+    """``codes`` with every patch's ``clipped`` flag as the outline makes it, and (``warn``) one
+    warning where a flag as written said otherwise: the flag picks the patches whose fold is
+    read and how their pattern is placed, so a wrong one gives wrong metrics, never an error.
+    Without an outline the film is the union of the squares, and no patch is clipped. A design
+    script's patches leave the flag at its default, so there it is taken silently."""
     areas = film_areas(codes)
     L = codes.patch_size_mm
     wrong = [p for p in codes.patches if p.clipped != (areas[p.key] < L * L - AREA_EPS_MM2)]
     if not wrong:
         return codes
+    flipped = {p.key for p in wrong}
+    fixed = codes.with_patches(
+        replace(p, clipped=not p.clipped) if p.key in flipped else p for p in codes.patches
+    )
+    if not warn:
+        return fixed
+
+    def found(p: Patch) -> str:
+        if p.clipped:
+            return "its square is all film"
+        return f"{L * L - areas[p.key]:.3g} mm^2 of its square is not film"
+
     shown = ", ".join(
-        f"({p.row}, {p.col}) says {str(p.clipped).lower()}, "
-        f"{100 * areas[p.key] / (L * L):.0f} % of its square is film"
-        for p in wrong[:3]
+        f"({p.row}, {p.col}) says {str(p.clipped).lower()}, {found(p)}" for p in wrong[:3]
     )
     more = f" and {len(wrong) - 3} more" if len(wrong) > 3 else ""
     warnings.warn(
@@ -703,10 +714,7 @@ def with_outline_clipping(codes: Codes, source: str) -> Codes:
         ShrinkfoldWarning,
         stacklevel=2,
     )
-    flags = {p.key: not p.clipped for p in wrong}
-    return codes.with_patches(
-        replace(p, clipped=flags.get(p.key, p.clipped)) for p in codes.patches
-    )
+    return fixed
 
 
 # ----------------------------------------------------------------------------------------------
@@ -803,9 +811,19 @@ def write_layout(layout: Layout, path: Path) -> None:
     atomic_write_text(path, json.dumps(layout_to_json(layout), indent=1) + "\n")
 
 
-def resin_off_film(layout: Layout) -> list[tuple[str, tuple[int, int], float]]:
-    """(side, patch, mm^2) of every resin region with more than a rounding's area off the film."""
+#: How far (mm) resin read back from ``layout.json`` may lie past its film: the file's points
+#: are rounded to 1e-6 mm, which moves a shared edge by that much (100 x margin).
+READ_BACK_SLACK_MM: Final = 1e-4
+
+
+def resin_off_film(
+    layout: Layout, slack_mm: float = 0.0
+) -> list[tuple[str, tuple[int, int], float]]:
+    """(side, patch, mm^2) of every resin region with more than a rounding's area off the film
+    (grown by ``slack_mm``)."""
     film = cross_section(layout.pieces)
+    if slack_mm > 0:
+        film = film.offset(slack_mm, mf.JoinType.Miter, 2.0)
     out = []
     for side, regions in layout.resin.items():
         for region in regions:
@@ -816,20 +834,32 @@ def resin_off_film(layout: Layout) -> list[tuple[str, tuple[int, int], float]]:
 
 
 def read_layout(path: Path) -> Layout:
-    """A build folder's ``layout.json``, refused where its resin lies off its film (a layout a
-    build wrote never has that: it is one edited by hand, which no later stage should print
-    or fold)."""
+    """A build folder's ``layout.json``, refused where its resin lies off its film. A build
+    never writes that unless ``--allow-failed-checks`` let its ``resin_inside_film`` check fail
+    (its ``check.json`` beside the layout says so): otherwise it was edited by hand, and no
+    later stage should print or fold it."""
+    path = Path(path)
     try:
-        doc = json.loads(Path(path).read_text(encoding="utf-8"))
+        doc = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, json.JSONDecodeError) as exc:
         raise ShrinkfoldError(f"{path}: cannot read layout: {exc}") from None
     layout = layout_from_json(doc, str(path))
-    off = resin_off_film(layout)
-    if off:
+    off = resin_off_film(layout, READ_BACK_SLACK_MM)
+    if off and not _allowed_off_film(path.parent / "check.json"):
         side, (row, col), area = off[0]
         more = f" (and {len(off) - 1} more regions)" if len(off) > 1 else ""
         raise ShrinkfoldError(
-            f"{path}: {area:.3f} mm^2 of patch ({row}, {col})'s {side} resin lies off the "
-            f"film{more}: rebuild the folder with shrinkfold build"
+            f"{path}: {area:.3g} mm^2 of patch ({row}, {col})'s {side} resin lies off the "
+            f"film{more}; a build keeps its resin on the film: was the file edited by hand?"
         )
     return layout
+
+
+def _allowed_off_film(check_json: Path) -> bool:
+    """Whether the build's check.json records a failed ``resin_inside_film`` (the build was run
+    with ``--allow-failed-checks``)."""
+    try:
+        checks = json.loads(check_json.read_text(encoding="utf-8")).get("checks", [])
+        return any(c.get("name") == "resin_inside_film" and not c.get("ok") for c in checks)
+    except (OSError, ValueError, AttributeError, TypeError):
+        return False

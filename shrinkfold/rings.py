@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-#: Rows of the edge-pair test taken at once (its (rows, n) temporaries stay near 50 MB).
+#: Edge pairs whose x ranges overlap that are tested at once (temporaries near 50 MB).
 _PAIR_BLOCK = 1_000_000
 
 
@@ -13,7 +13,9 @@ def ring_crossing(ring: Sequence[tuple[float, float]]) -> tuple[int, int] | None
 
     Edge k runs from point k to point k + 1 (the last back to the first); edges that share a
     point are not compared. A crossing is a proper one: each edge has the other's ends strictly
-    on opposite sides, beyond 1e-12 of the ring's size (touching or collinear edges pass).
+    on opposite sides, beyond 1e-12 of the ring's size squared (touching or collinear edges
+    pass). Only edges whose x ranges overlap are compared (a sweep along x), so a ring of n
+    points costs about n log n, not n^2.
     """
     import numpy as np
 
@@ -23,23 +25,40 @@ def ring_crossing(ring: Sequence[tuple[float, float]]) -> tuple[int, int] | None
         return None
     b = np.roll(a, -1, axis=0)
     tol = 1e-12 * float(np.ptp(a, axis=0).max() or 1.0) ** 2
+    lo_x, hi_x = np.minimum(a[:, 0], b[:, 0]), np.maximum(a[:, 0], b[:, 0])
+    lo_y, hi_y = np.minimum(a[:, 1], b[:, 1]), np.maximum(a[:, 1], b[:, 1])
+    order = np.argsort(lo_x, kind="stable")
+    starts = lo_x[order]
+    # in x order, edge order[k] overlaps (in x) the edges order[k + 1 : reach[k]]
+    reach = np.searchsorted(starts, hi_x[order], side="right")
+    counts = np.maximum(reach - np.arange(n) - 1, 0)
 
     def side(p: np.ndarray, q: np.ndarray, r: np.ndarray) -> np.ndarray:
-        """Sign of the turn p -> q -> r, 0 within the tolerance; broadcasts."""
-        cross = (q[..., 0] - p[..., 0]) * (r[..., 1] - p[..., 1]) - (q[..., 1] - p[..., 1]) * (
-            r[..., 0] - p[..., 0]
+        """Sign of the turn p -> q -> r per row, 0 within the tolerance."""
+        cross = (q[:, 0] - p[:, 0]) * (r[:, 1] - p[:, 1]) - (q[:, 1] - p[:, 1]) * (
+            r[:, 0] - p[:, 0]
         )
         return np.where(np.abs(cross) <= tol, 0, np.sign(cross))
 
-    rows = max(1, _PAIR_BLOCK // n)
-    j = np.arange(n)
-    for start in range(0, n, rows):
-        i = np.arange(start, min(n, start + rows))[:, None]
-        ai, bi = a[i], b[i]  # (k, 1, 2)
-        s1 = side(ai, bi, a[None, :]) * side(ai, bi, b[None, :])
-        s2 = side(a[None, :], b[None, :], ai) * side(a[None, :], b[None, :], bi)
-        apart = (j[None, :] > i + 1) & ~((i == 0) & (j[None, :] == n - 1))
-        hit = np.argwhere((s1 < 0) & (s2 < 0) & apart)
-        if len(hit):
-            return int(hit[0, 0] + start), int(hit[0, 1])
-    return None
+    found: list[tuple[int, int]] = []
+    cumulative = np.cumsum(counts)
+    first = 0
+    while first < n:
+        # the rows of this block: as many as keep their candidate pairs within the block size
+        done = cumulative[first - 1] if first else 0
+        last = int(np.searchsorted(cumulative, done + _PAIR_BLOCK, side="right"))
+        last = max(last, first + 1)
+        rows = np.arange(first, min(last, n))
+        k = counts[rows]
+        i = np.repeat(order[rows], k)
+        offset = np.arange(int(k.sum())) - np.repeat(np.cumsum(k) - k, k)
+        j = order[np.repeat(rows + 1, k) + offset]
+        keep = (lo_y[i] <= hi_y[j]) & (lo_y[j] <= hi_y[i])
+        keep &= (np.abs(i - j) > 1) & (np.abs(i - j) != n - 1)  # no shared point
+        i, j = i[keep], j[keep]
+        s1 = side(a[i], b[i], a[j]) * side(a[i], b[i], b[j])
+        s2 = side(a[j], b[j], a[i]) * side(a[j], b[j], b[i])
+        hit = np.flatnonzero((s1 < 0) & (s2 < 0))
+        found += [(int(min(i[h], j[h])), int(max(i[h], j[h]))) for h in hit]
+        first = int(rows[-1]) + 1
+    return min(found) if found else None

@@ -352,7 +352,7 @@ def test_a_misspelt_codes_field_is_one_warning_line(cli, tmp_path: Path) -> None
 
 
 def test_a_clipped_flag_the_outline_contradicts_is_taken_from_it(cli, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
-    # the triangle keeps a quarter of patch (0, 0) and half of (0, 1), which say "not clipped"
+    # the triangle keeps a quarter of patch (0, 0) and three quarters of (0, 1), both "whole"
     doc = codes_doc(outline=[{"outer": [[0, 0], [20, 0], [20, 10]]}])
     for patch in doc["patches"]:
         patch["clipped"] = False
@@ -362,8 +362,8 @@ def test_a_clipped_flag_the_outline_contradicts_is_taken_from_it(cli, tmp_path: 
     warned = [ln for ln in run.stderr.splitlines() if ln.startswith("shrinkfold: warning:")]
     assert warned == [
         f"shrinkfold: warning: {src}: 'clipped' disagrees with the outline at patch (0, 0) says "
-        f"false, 25 % of its square is film, (0, 1) says false, 75 % of its square is film: "
-        f"taken from the outline"
+        f"false, 75 mm^2 of its square is not film, (0, 1) says false, 25 mm^2 of its square "
+        f"is not film: taken from the outline"
     ], run.stderr
     written = json.loads((tmp_path / "c.json").read_text())["patches"]
     assert [p["clipped"] for p in written] == [True, True]
@@ -371,7 +371,7 @@ def test_a_clipped_flag_the_outline_contradicts_is_taken_from_it(cli, tmp_path: 
     doc["patches"][0]["clipped"] = True
     run = cli("codes", write_json(tmp_path / "squares.json", doc), "-o", tmp_path / "s.json")
     assert run.returncode == 0, run.stderr
-    assert "at patch (0, 0) says true, 100 % of its square is film: taken" in run.stderr
+    assert "at patch (0, 0) says true, its square is all film: taken" in run.stderr
     assert not json.loads((tmp_path / "s.json").read_text())["patches"][0]["clipped"]
 
 

@@ -22,7 +22,7 @@ from shrinkfold.surface.mesh import TriSurface
 #: Default triangulation spacing (mm): fine against 10 mm patches, fast to flatten.
 DEFAULT_SPACING_MM: Final = 0.8
 
-#: Most points an analytic target is sampled with: a 50 mm bowl at 0.07 mm spacing, far finer
+#: Most points an analytic target is sampled with: a 50 mm bowl at 0.08 mm spacing, far finer
 #: than 10 mm patches need, and well inside memory for the triangulation and the mapper.
 MAX_TARGET_POINTS: Final = 500_000
 
@@ -114,7 +114,7 @@ def check_sample_count(source: str, count: float, what: str, finer: str) -> None
     ``what`` names the setting that asked for it, ``finer`` the advice (both are the message's)."""
     if count > MAX_TARGET_POINTS:
         raise ShrinkfoldError(
-            f"{source}: {what} would sample the target with about {count:,.0f} points "
+            f"{source}: {what} would sample the target with up to {count:,.0f} points "
             f"(at most {MAX_TARGET_POINTS:,}): {finer}"
         )
 

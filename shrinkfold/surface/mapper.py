@@ -30,6 +30,7 @@ from shrinkfold.calibration import Calibration, load_calibration
 from shrinkfold.clamp import ClampCurve
 from shrinkfold.codes import Codes, FilmSettings, Patch, Piece, grid_center
 from shrinkfold.errors import ShrinkfoldError, where_patch
+from shrinkfold.rings import ring_crossing
 from shrinkfold.rules import AREA_EPS_MM2
 from shrinkfold.surface import state
 from shrinkfold.surface.flatten import Flattening, flatten, flatten_within
@@ -267,6 +268,17 @@ def map_surface(
         gain = 1.0 if used_plan is None else used_plan.gain
         cut_uv = center + (used.uv - center) @ stretch_t / (R * gain)
         piece = _outline(cut_uv, loop)
+        crossing = ring_crossing(piece.outer)
+        if crossing is not None:  # a codes file could not hold this outline
+            overlap = ShrinkfoldError(
+                f"{surface.source}: its flattened outline crosses itself (boundary edges "
+                f"{crossing[0]} and {crossing[1]}): the surface overlaps itself laid flat; split "
+                f"it into pieces that do not"
+            )
+            if used_plan is None:
+                raise overlap
+            fallbacks.append((label, _one_line(str(overlap))))
+            continue
         sampler = Sampler(used.uv, V, F, normals, center, R * gain, cut_stretch)
         try:
             codes, readings, saddles = _codes(

@@ -79,8 +79,13 @@ def test_beyond_range_is_an_error_naming_patch_phi_range_and_fix() -> None:
         CAL.pattern_for(_patch("dual_axis", 0.2))
     # just past the end, the phi is shown with the digits that tell it from the end
     top = CAL.curves["one_axis"].phi_max
-    with pytest.raises(ShrinkfoldError, match=r"phi 0\.3130001 is beyond .* 0\.044-0\.313 "):
+    with pytest.raises(ShrinkfoldError, match=r"phi 0\.3130001 is beyond .* 0\.044-0\.3130000 "):
         CAL.pattern_for(_patch("one_axis", top + 1e-7))
+    small = CAL.for_patch_size(6.0)  # its end, 0.222792, rounds up to 0.223 at 3 decimals
+    end = small.curves["one_axis"].phi_max
+    assert f"{end:.3f}" == "0.223" and end < 0.2229
+    with pytest.raises(ShrinkfoldError, match=r"phi 0\.2229 is beyond .* 0\.044-0\.2228 "):
+        small.pattern_for(_patch("one_axis", 0.22289))
 
 
 def test_patterns_side_and_none_rules() -> None:

@@ -179,7 +179,7 @@ def _shift_first_bottom_polygon(doc: dict[str, Any]) -> None:
     [
         (
             _shift_first_bottom_polygon,
-            r"of patch \(0, 0\)'s bottom resin lies off the film: rebuild the folder",
+            r"of patch \(0, 0\)'s bottom resin lies off the film; .* edited by hand\?",
         ),
         (
             lambda doc: doc["z"].__setitem__("film", [0.0, -0.3]),
@@ -203,6 +203,62 @@ def test_a_hand_edited_layout_is_refused_naming_what_and_where(
         read_layout(path)
     assert str(caught.value).startswith(f"{path}: ")
     read_layout(_edited_layout(tmp_path, lambda doc: None))  # the unedited one reads
+
+
+def _nudge_first_bottom_polygon(dx: float) -> Callable[[dict[str, Any]], None]:
+    def edit(doc: dict[str, Any]) -> None:
+        item = doc["resin"]["bottom"][0]
+        item["outer"] = [[x + dx, y] for x, y in item["outer"]]
+
+    return edit
+
+
+def test_resin_within_a_rounding_of_the_film_edge_reads_back(tmp_path: Path) -> None:
+    # a clipped bar ends on the film's edge; layout.json rounds to 1e-6 mm, which can put it a
+    # hair past the edge: that is not a hand edit
+    codes = Codes(
+        10.0,
+        (Patch(0, 0, (5, 5), "one_axis", 0.0, 0.24, "up", clipped=True),),
+        outline=(Piece(((0.0, 0.0), (10.0, 0.0), (10.0, 7.3), (0.0, 7.3))),),
+    )
+    doc = layout_to_json(layout_from_codes(assign_patterns(codes, load_calibration())))
+    tops = [max(y for _, y in item["outer"]) for item in doc["resin"]["bottom"]]
+    assert max(tops) == pytest.approx(7.3)  # the bars run to the edge
+    for item in doc["resin"]["bottom"]:
+        item["outer"] = [[x, y + 2e-6 if y > 7.29 else y] for x, y in item["outer"]]
+    path = tmp_path / "layout.json"
+    path.write_text(json.dumps(doc))
+    read_layout(path)
+    for item in doc["resin"]["bottom"]:
+        item["outer"] = [[x, y + 0.05 if y > 7.29 else y] for x, y in item["outer"]]
+    path.write_text(json.dumps(doc))
+    with pytest.raises(ShrinkfoldError, match="lies off the film"):
+        read_layout(path)
+
+
+def test_a_build_that_allowed_its_resin_off_the_film_reads_back(tmp_path: Path) -> None:
+    path = _edited_layout(tmp_path, _shift_first_bottom_polygon)
+    check = {"ok": False, "checks": [{"name": "resin_inside_film", "ok": False, "detail": "x"}]}
+    (tmp_path / "check.json").write_text(json.dumps(check))
+    read_layout(path)  # --allow-failed-checks wrote it so: masks OUT and simulate OUT take it
+
+
+def test_a_design_scripts_clipped_flags_are_taken_from_its_outline_silently() -> None:
+    import warnings
+
+    from shrinkfold.layout import with_outline_clipping
+
+    codes = Codes(
+        10.0,
+        (Patch(0, 0, (5, 5), "flat"), Patch(0, 1, (15, 5), "flat")),
+        outline=(Piece(((0.0, 0.0), (20.0, 0.0), (20.0, 9.0), (0.0, 9.0))),),
+    )
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # any warning fails the test
+        fixed = with_outline_clipping(codes, "d.py (its codes)", warn=False)
+    assert [p.clipped for p in fixed.patches] == [True, True]
+    with pytest.warns(UserWarning, match=r"says false, 10 mm\^2 of its square is not film"):
+        with_outline_clipping(codes, "codes.json")
 
 
 def test_layout_json_round_trip() -> None:

@@ -35,6 +35,30 @@ def test_points_in_convex_position_cross_unless_in_circle_order(order: list[int]
     assert (ring_crossing(ring) is None) == _is_circular(order)
 
 
+def _crossings_by_every_pair(ring: list[tuple[float, float]]) -> set[tuple[int, int]]:
+    """Every proper crossing, by testing all edge pairs (the reference for the sweep)."""
+
+    def turn(p: tuple[float, float], q: tuple[float, float], r: tuple[float, float]) -> float:
+        return (q[0] - p[0]) * (r[1] - p[1]) - (q[1] - p[1]) * (r[0] - p[0])
+
+    n, out = len(ring), set()
+    for i in range(n):
+        for j in range(i + 2, n):
+            if i == 0 and j == n - 1:
+                continue
+            a, b, c, d = ring[i], ring[(i + 1) % n], ring[j], ring[(j + 1) % n]
+            if turn(a, b, c) * turn(a, b, d) < 0 and turn(c, d, a) * turn(c, d, b) < 0:
+                out.add((i, j))
+    return out
+
+
+@given(st.lists(st.tuples(st.integers(-20, 20), st.integers(-20, 20)), min_size=4, max_size=30))
+def test_the_sweep_finds_the_first_crossing_of_every_pair(points: list[tuple[int, int]]) -> None:
+    ring = [(float(x), float(y)) for x, y in points]
+    every = _crossings_by_every_pair(ring)
+    assert ring_crossing(ring) == (min(every) if every else None)
+
+
 def test_a_crossing_is_found_on_a_long_ring_and_a_disk_is_simple() -> None:
     disk = _circle(3000, 20.0)
     assert ring_crossing(disk) is None

@@ -51,7 +51,7 @@ def test_too_fine_a_spacing_is_refused_before_sampling_with_one_that_fits() -> N
     with pytest.raises(ShrinkfoldError) as caught:
         HeightField(lambda x, y: 0 * x, disk(18.0), 0.01).triangulate("design 'bowl' target")
     message = str(caught.value)
-    assert message.startswith("design 'bowl' target: spacing_mm 0.01 would sample")
+    assert message.startswith("design 'bowl' target: spacing_mm 0.01 would sample the target")
     assert f"at most {MAX_TARGET_POINTS:,}" in message
     found = re.search(r"use spacing_mm ([0-9.]+) or coarser", message)
     assert found is not None
@@ -81,6 +81,22 @@ def test_a_parametric_surface_over_the_limit_is_refused() -> None:
     spacing=st.floats(0.2, 3.0),
 )
 def test_the_sample_bound_is_an_upper_bound(width: float, height: float, spacing: float) -> None:
+    # what the guard protects is the count before anything is dropped: the grid over the
+    # bounding box (the first points the inside test sees) and the resampled ring
+    from shrinkfold.surface import analytic
+
+    seen: list[int] = []
+    inside = analytic._inside
+
+    def counting(points: np.ndarray, ring: np.ndarray) -> np.ndarray:
+        seen.append(len(points))
+        return inside(points, ring)
+
     ring = rectangle(width, height)
-    surface = HeightField(lambda x, y: 0 * x, ring, spacing).triangulate("t")
-    assert len(surface.vertices) <= sample_bound(ring, spacing)
+    analytic._inside = counting  # type: ignore[assignment]
+    try:
+        HeightField(lambda x, y: 0 * x, ring, spacing).triangulate("t")
+    finally:
+        analytic._inside = inside  # type: ignore[assignment]
+    sampled = seen[0] + len(analytic._resample_ring(ring, spacing))
+    assert sampled <= sample_bound(ring, spacing)

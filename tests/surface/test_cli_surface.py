@@ -82,7 +82,7 @@ def test_an_ascii_stl_reads_whole(tmp_path: Path) -> None:
     assert len(stl.load(named).faces) == len(c.faces)
 
 
-BAD_CASES = 15  # len(_bad_cases(...)); test_every_bad_case_is_run holds the two together
+BAD_CASES = 16  # len(_bad_cases(...)); test_every_bad_case_is_run holds the two together
 
 
 def test_every_bad_case_is_run(tmp_path: Path) -> None:
@@ -164,6 +164,15 @@ def _bad_cases(tmp: Path) -> list[tuple[Path, list[str], str]]:
     deep = tmp / "deep.stl"
     write_stl(deep, cylinder(4.5, 0.0, 30.0, 12.0))
     cases.append((deep, [], "curve beyond calibration 'default' at 10 mm patches"))
+    # a spiral ramp of 1.15 turns: laid flat, its annulus overlaps itself
+    t, r = np.meshgrid(np.linspace(0, 2.3 * np.pi, 200), np.linspace(12, 20, 12), indexing="ij")
+    ramp = np.c_[(r * np.cos(t)).ravel(), (r * np.sin(t)).ravel(), (1.5 * t).ravel()]
+    idx = np.arange(ramp.shape[0]).reshape(t.shape)
+    a, b = idx[:-1, :-1].ravel(), idx[1:, :-1].ravel()
+    c, d = idx[1:, 1:].ravel(), idx[:-1, 1:].ravel()
+    spiral = tmp / "spiral.stl"
+    write_stl(spiral, TriSurface(ramp, np.r_[np.c_[a, b, c], np.c_[a, c, d]], "spiral"))
+    cases.append((spiral, [], "its flattened outline crosses itself (boundary edges"))
     return cases
 
 
