@@ -675,10 +675,9 @@ def film_areas(codes: Codes) -> dict[tuple[int, int], float]:
     return {p.key: (square(p.center_mm, L) ^ film).area() for p in codes.patches}
 
 
-def clipped_flags(codes: Codes) -> dict[tuple[int, int], bool]:
-    """Which patches the film outline cuts (their square is not wholly film)."""
-    L = codes.patch_size_mm
-    return {key: area < L * L - AREA_EPS_MM2 for key, area in film_areas(codes).items()}
+def is_clipped(film_area_mm2: float, patch_size_mm: float) -> bool:
+    """Whether a patch whose square holds this much film is cut by the outline."""
+    return film_area_mm2 < patch_size_mm * patch_size_mm - AREA_EPS_MM2
 
 
 def with_outline_clipping(codes: Codes, source: str, warn: bool = True) -> Codes:
@@ -689,7 +688,7 @@ def with_outline_clipping(codes: Codes, source: str, warn: bool = True) -> Codes
     script's patches leave the flag at its default, so there it is taken silently."""
     areas = film_areas(codes)
     L = codes.patch_size_mm
-    wrong = [p for p in codes.patches if p.clipped != (areas[p.key] < L * L - AREA_EPS_MM2)]
+    wrong = [p for p in codes.patches if p.clipped != is_clipped(areas[p.key], L)]
     if not wrong:
         return codes
     flipped = {p.key for p in wrong}

@@ -202,11 +202,19 @@ def render(
     return img
 
 
+def round_125(value: float, up: bool) -> float:
+    """The nearest 1, 2 or 5 times a power of ten at or above (``up``) or below ``value`` > 0:
+    the lengths of scale bars and the steps of axis ticks."""
+    power = 10.0 ** math.floor(math.log10(value))
+    steps = [m * power for m in (1.0, 2.0, 5.0, 10.0)]
+    if up:
+        return min(step for step in steps if step >= value)
+    return max(step for step in steps if step <= value)
+
+
 def scale_bar_mm(px_per_mm: float, width_px: int) -> float:
     """The longest 1-2-5 length (mm) whose bar is at most a fifth of the picture's width."""
-    limit = width_px / 5 / px_per_mm
-    power = 10.0 ** math.floor(math.log10(limit))
-    return max(m * power for m in (1.0, 2.0, 5.0) if m * power <= limit)
+    return round_125(width_px / 5 / px_per_mm, up=False)
 
 
 def draw_scale_bar(draw: ImageDraw.ImageDraw, size: tuple[int, int], px_per_mm: float) -> None:

@@ -12,7 +12,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 from PIL import Image, ImageDraw
-from shrinkfold.sim.output import CAPTION_PX, caption_font, png_bytes
+from shrinkfold.sim.output import CAPTION_PX, caption_font, png_bytes, round_125
 
 Array = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -58,13 +58,9 @@ def section_segments(vertices: Array, faces: IntArray, origin: Array, normal: Ar
     return np.asarray(segments, dtype=np.float64).reshape(-1, 2, 3)
 
 
-def _nice_step(span: float, ticks: int = 6) -> float:
-    raw = span / max(ticks, 1)
-    power = 10.0 ** math.floor(math.log10(raw)) if raw > 0 else 1.0
-    for mult in (1.0, 2.0, 5.0, 10.0):
-        if raw <= mult * power:
-            return mult * power
-    return 10.0 * power
+def _nice_step(span: float, ticks: int) -> float:
+    """A 1-2-5 tick step (mm) giving at most ``ticks`` steps over ``span`` mm (> 0)."""
+    return round_125(span / ticks, up=True)
 
 
 def sections_png(

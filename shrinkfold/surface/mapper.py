@@ -131,7 +131,7 @@ def _grid(
     piece: Piece, L: float
 ) -> tuple[tuple[float, float], list[tuple[int, int, bool, NDArray[np.float64]]]]:
     """Grid origin and the patches touching the film: (row, col, clipped, sample centre)."""
-    from shrinkfold.layout import cross_section, piece_polygon, square
+    from shrinkfold.layout import cross_section, is_clipped, piece_polygon, square
 
     film = cross_section([piece_polygon(piece)])
     ring = np.asarray(piece.outer)
@@ -147,7 +147,7 @@ def _grid(
             area = part.area()
             if area <= AREA_EPS_MM2:
                 continue
-            clipped = area < L * L - AREA_EPS_MM2
+            clipped = is_clipped(area, L)
             sample = np.asarray(center)
             if clipped:
                 pts = np.concatenate([np.asarray(p) for p in part.to_polygons()])
